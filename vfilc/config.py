@@ -1,0 +1,231 @@
+"""Every experiment parameter of the companion, validated in one place.
+
+The numbers come from the paper's *Experiments and Evaluations* section
+(Masuya, Tsuji, Sakaino, VFILC).  Anything a notebook, the Makefile or a
+test passes in goes through the ``check_*`` functions here, which refuse a
+bad value with a :class:`ConfigError` that names the parameter and what is
+allowed, before any work starts.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+__all__ = [
+    "CONTROL_HZ",
+    "CONTROL_DT",
+    "MODEL_HZ",
+    "N_OFFSETS",
+    "EPISODE_S",
+    "LEARNED_JOINTS",
+    "ConfigError",
+    "Gains",
+    "GAIN_SETS",
+    "TaskSpec",
+    "TASKS",
+    "Profile",
+    "PROFILES",
+    "check_task",
+    "check_frequency",
+    "check_gains",
+    "check_profile",
+    "check_positive_int",
+    "check_seed",
+]
+
+#: Controller and bilateral-control rate (Setup of Robots): 500 Hz.
+CONTROL_HZ: int = 500
+CONTROL_DT: float = 1.0 / CONTROL_HZ
+#: The model's sampling frequency F at the base motion frequency f0.
+MODEL_HZ: float = 25.0
+#: Temporal offsets used to cut one resampled episode into many (20).
+N_OFFSETS: int = 20
+#: Length of one autonomous iteration in seconds.
+EPISODE_S: float = 15.0
+#: The joints the model sees: J3 is locked, the gripper is the seventh.
+LEARNED_JOINTS: tuple[str, ...] = ("j1", "j2", "j4", "j5", "j6", "j7", "grip")
+
+
+class ConfigError(ValueError):
+    """A parameter was refused before any run started."""
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def check_frequency(value: object, name: str = "frequency") -> float:
+    """Return ``value`` as a float if it is a finite, positive frequency in Hz."""
+    if not _is_real(value):
+        raise ConfigError(f"{name} must be a number in Hz, got {value!r} ({type(value).__name__})")
+    f = float(value)  # type: ignore[arg-type]
+    if not math.isfinite(f) or f <= 0.0:
+        raise ConfigError(f"{name} must be a finite frequency > 0 Hz, got {value!r}")
+    return f
+
+
+def check_positive_int(value: object, name: str) -> int:
+    """Return ``value`` if it is an integer >= 1 (counts of trials, iterations, epochs)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < 1:
+        raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def check_seed(value: object, name: str = "seed") -> int:
+    """Return ``value`` if it is a non-negative integer seed."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < 0:
+        raise ConfigError(f"{name} must be an integer >= 0, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class Gains:
+    """The ILC gains {Kp, Ki, Kd} of equation 1."""
+
+    kp: float
+    ki: float
+    kd: float
+
+    def __post_init__(self) -> None:
+        for key in ("kp", "ki", "kd"):
+            value = getattr(self, key)
+            if not _is_real(value) or not math.isfinite(float(value)):
+                raise ConfigError(
+                    f"gain {key} must be a finite number, got {value!r} ({type(value).__name__})"
+                )
+            object.__setattr__(self, key, float(value))
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.kp, self.ki, self.kd)
+
+
+#: The paper's basic wiping gains and the three sets with one gain doubled.
+GAIN_SETS: dict[str, Gains] = {
+    "basic": Gains(0.25, 0.5, 0.25),
+    "large_kp": Gains(0.5, 0.5, 0.25),
+    "large_ki": Gains(0.25, 1.0, 0.25),
+    "large_kd": Gains(0.25, 0.5, 0.5),
+}
+
+
+def check_gains(value: object, name: str = "gains") -> Gains:
+    """Accept a gain-set name, a :class:`Gains`, a mapping with kp/ki/kd or a 3-sequence."""
+    if isinstance(value, Gains):
+        return value
+    if isinstance(value, str):
+        if value not in GAIN_SETS:
+            raise ConfigError(f"{name}: unknown gain set {value!r}; allowed: {sorted(GAIN_SETS)}")
+        return GAIN_SETS[value]
+    if isinstance(value, Mapping):
+        keys = set(value)
+        if keys != {"kp", "ki", "kd"}:
+            raise ConfigError(f"{name} must have exactly the keys kp, ki, kd; got {sorted(keys)}")
+        return Gains(value["kp"], value["ki"], value["kd"])
+    if isinstance(value, Iterable):
+        items = list(value)
+        if len(items) != 3:
+            raise ConfigError(f"{name} must be three numbers (kp, ki, kd), got {len(items)}")
+        return Gains(*items)
+    raise ConfigError(
+        f"{name} must be a gain-set name {sorted(GAIN_SETS)}, a mapping or three numbers; "
+        f"got {value!r}"
+    )
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """What the paper fixes for one task."""
+
+    name: str
+    f0: float  #: base motion frequency of VFIL (Hz)
+    demo_freqs: tuple[float, ...]  #: metronome frequencies of the demonstrations
+    demo_conditions: tuple[str, ...]  #: conditions demonstrated
+    demos_per_setting: int
+    trial_freqs: tuple[float, ...]  #: interpolated and extrapolated commands
+    conditions: tuple[str, ...]  #: trial conditions (trained first, then unseen)
+    measure_joint: str  #: joint whose peaks give f_res
+    failure_criteria: tuple[str, ...]
+    gain_sets: tuple[str, ...] = ("basic",)
+    extra: Mapping[str, float] = field(default_factory=dict)
+
+
+TASKS: dict[str, TaskSpec] = {
+    "wiping": TaskSpec(
+        name="wiping",
+        f0=0.6,
+        demo_freqs=(0.4, 0.6, 0.8),
+        demo_conditions=("h10cm", "h15cm"),
+        demos_per_setting=3,
+        trial_freqs=(0.6, 1.4),
+        conditions=("h10cm", "h15cm"),
+        measure_joint="j2",
+        failure_criteria=("no_round_trip_15s", "speed_limit"),
+        gain_sets=("basic", "large_kp", "large_ki", "large_kd"),
+    ),
+    "mixing": TaskSpec(
+        name="mixing",
+        f0=0.5,
+        demo_freqs=(0.4, 0.5, 0.6),
+        demo_conditions=("salt",),
+        demos_per_setting=3,
+        trial_freqs=(0.5, 1.0),
+        conditions=("salt", "salt_sugar"),
+        measure_joint="j4",
+        failure_criteria=("no_mixing_15s", "speed_limit"),
+        extra={"salt_g": 30.0, "sugar_g": 50.0, "spill_recover_g": 20.0},
+    ),
+    "shaking": TaskSpec(
+        name="shaking",
+        f0=1.0,
+        demo_freqs=(0.8, 1.0, 1.2),
+        demo_conditions=("water10ml",),
+        demos_per_setting=3,
+        trial_freqs=(1.0, 2.0),
+        conditions=("water10ml", "water25ml"),
+        measure_joint="j7",
+        failure_criteria=("grasp_failure", "no_shaking_15s"),
+        extra={"max_demo_s": 100.0},
+    ),
+}
+
+
+def check_task(value: object, name: str = "task") -> TaskSpec:
+    """Return the :class:`TaskSpec` of a task name, refusing unknown tasks."""
+    if not isinstance(value, str) or value not in TASKS:
+        raise ConfigError(f"{name}: unknown task {value!r}; allowed: {sorted(TASKS)}")
+    return TASKS[value]
+
+
+@dataclass(frozen=True)
+class Profile:
+    """How much of the protocol a run does: ``full`` (the paper's counts) or ``ci``."""
+
+    name: str
+    n_trials: int  #: trials per setting (paper: 5)
+    n_iterations: int  #: ILC iterations per VFILC trial (paper: 10)
+    epochs: int  #: training epochs per model (paper: 5000; see the deviations page)
+    window_s: float  #: length of the training windows in model steps' seconds
+    max_retries: int  #: failed attempts allowed per iteration before the trial is reported
+    demo_s: float  #: length of one demonstration in seconds
+
+
+PROFILES: dict[str, Profile] = {
+    "full": Profile(
+        "full", n_trials=5, n_iterations=10, epochs=300, window_s=12.0, max_retries=5, demo_s=40.0
+    ),
+    "ci": Profile(
+        "ci", n_trials=2, n_iterations=4, epochs=20, window_s=8.0, max_retries=3, demo_s=20.0
+    ),
+}
+
+
+def check_profile(value: object, name: str = "profile") -> Profile:
+    """Return the :class:`Profile` of a profile name, refusing unknown profiles."""
+    if isinstance(value, Profile):
+        return value
+    if not isinstance(value, str) or value not in PROFILES:
+        raise ConfigError(f"{name}: unknown profile {value!r}; allowed: {sorted(PROFILES)}")
+    return PROFILES[value]
