@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 __all__ = [
     "CONTROL_HZ",
@@ -34,6 +36,8 @@ __all__ = [
     "check_profile",
     "check_positive_int",
     "check_seed",
+    "ROOT",
+    "DATA_DIR",
 ]
 
 #: Controller and bilateral-control rate (Setup of Robots): 500 Hz.
@@ -229,3 +233,10 @@ def check_profile(value: object, name: str = "profile") -> Profile:
     if not isinstance(value, str) or value not in PROFILES:
         raise ConfigError(f"{name}: unknown profile {value!r}; allowed: {sorted(PROFILES)}")
     return PROFILES[value]
+
+
+# --- where runs write ------------------------------------------------------
+#: the project's root (the folder holding ``vfilc/``)
+ROOT: Path = Path(__file__).resolve().parent.parent
+#: what runs produce; ``VFILC_DATA`` moves it (tests use a temporary folder)
+DATA_DIR: Path = Path(os.environ.get("VFILC_DATA", ROOT / "data"))
