@@ -1,0 +1,373 @@
+"""Tests of vfilc.model: shapes, files, the numpy step, training, seeding and resuming."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from vfilc.config import LEARNED_JOINTS, ConfigError
+from vfilc.model import (
+    DEFAULT_HIDDEN,
+    DEFAULT_NUM_LAYERS,
+    INPUT_NAMES,
+    N_INPUTS,
+    N_OUTPUTS,
+    OUTPUT_NAMES,
+    ModelFileError,
+    Normalizer,
+    StepPredictor,
+    VFILCNet,
+    load_model,
+    save_model,
+    train,
+)
+
+SMALL = {"hidden": 16, "num_layers": 2}
+
+
+def _net(seed: int = 0) -> VFILCNet:
+    torch.manual_seed(seed)
+    return VFILCNet(**SMALL).eval()
+
+
+def _norms(seed: int = 0) -> tuple[Normalizer, Normalizer]:
+    rng = np.random.default_rng(seed)
+    in_norm = Normalizer().fit(rng.normal(size=(200, N_INPUTS)) * 3.0 + 1.0)
+    out_norm = Normalizer().fit(rng.normal(size=(200, N_OUTPUTS)) * 0.5 - 2.0)
+    return in_norm, out_norm
+
+
+def _torch_predict(
+    net: VFILCNet, in_norm: Normalizer, out_norm: Normalizer, x: np.ndarray
+) -> np.ndarray:
+    """Reference: the whole sequence through torch, physical units in and out."""
+    with torch.no_grad():
+        xt = torch.from_numpy(in_norm.transform(x)).to(next(net.parameters()).dtype)
+        y, _ = net(xt.unsqueeze(0))
+    return out_norm.inverse(y[0].double().numpy())
+
+
+def _sine_data(n_seq: int = 4, T: int = 41, seed: int = 0) -> tuple[list, list]:
+    """A learnable toy: sinusoids in every channel, predicting their next sample."""
+    rng = np.random.default_rng(seed)
+    xs, ys = [], []
+    for k in range(n_seq):
+        t = np.arange(T)[:, None] * 0.3
+        ph_in = rng.uniform(0, 2 * np.pi, size=N_INPUTS)
+        ph_out = rng.uniform(0, 2 * np.pi, size=N_OUTPUTS)
+        x = np.sin(t + ph_in) + 0.1 * k
+        x[:, 0] = 0.5 + 0.1 * k  # frequency label
+        y = np.sin(t + ph_out)
+        xs.append(x)
+        ys.append(y)
+    return xs, ys
+
+
+# ----------------------------------------------------------------------------- names, shapes
+
+
+def test_feature_names() -> None:
+    assert len(INPUT_NAMES) == N_INPUTS == 22
+    assert len(OUTPUT_NAMES) == N_OUTPUTS == 42
+    assert INPUT_NAMES[0] == "f_label"
+    assert INPUT_NAMES[1] == f"follower_{LEARNED_JOINTS[0]}_q"
+    assert INPUT_NAMES[8] == f"follower_{LEARNED_JOINTS[0]}_dq"
+    assert OUTPUT_NAMES[0] == f"leader_{LEARNED_JOINTS[0]}_q"
+    assert OUTPUT_NAMES[21] == f"follower_{LEARNED_JOINTS[0]}_q"
+    assert len(set(INPUT_NAMES)) == 22 and len(set(OUTPUT_NAMES)) == 42
+    # the follower part of the output lines up with the input after the label
+    assert OUTPUT_NAMES[21:] == INPUT_NAMES[1:]
+
+
+def test_default_shapes() -> None:
+    net = VFILCNet()
+    assert net.hidden == DEFAULT_HIDDEN == 200
+    assert net.num_layers == DEFAULT_NUM_LAYERS == 8
+    assert net.lstm.input_size == 22 and net.lstm.hidden_size == 200
+    assert net.fc.in_features == 200 and net.fc.out_features == 42
+    y, (h, c) = net(torch.zeros(2, 3, 22))
+    assert y.shape == (2, 3, 42)
+    assert h.shape == c.shape == (8, 2, 200)
+
+
+def test_small_shapes() -> None:
+    y, _ = _net()(torch.zeros(1, 5, N_INPUTS))
+    assert y.shape == (1, 5, N_OUTPUTS)
+
+
+# ----------------------------------------------------------------------------- normaliser
+
+
+def test_normalizer_roundtrip_and_floor() -> None:
+    rng = np.random.default_rng(1)
+    data = rng.normal(size=(3, 50, 4)) * [1.0, 10.0, 0.1, 0.0] + [0.0, 5.0, -1.0, 7.0]
+    norm = Normalizer().fit(data)
+    assert norm.std[3] == 1.0  # constant feature: centred only
+    z = norm.transform(data)
+    np.testing.assert_allclose(z[..., :3].reshape(-1, 3).mean(0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(z[..., :3].reshape(-1, 3).std(0), 1.0, atol=1e-12)
+    np.testing.assert_allclose(norm.inverse(z), data, atol=1e-12)
+    again = Normalizer.from_state_dict(norm.state_dict())
+    np.testing.assert_array_equal(again.mean, norm.mean)
+    np.testing.assert_array_equal(again.std, norm.std)
+    with pytest.raises(ConfigError):
+        norm.transform(np.zeros((2, 5)))
+    with pytest.raises(RuntimeError):
+        Normalizer().transform(np.zeros(3))
+
+
+# ----------------------------------------------------------------------------- files
+
+
+def test_save_load_roundtrip(tmp_path) -> None:
+    net = _net()
+    in_norm, out_norm = _norms()
+    meta = {"task": "wiping", "vfil": True, "f0": np.float64(0.6), "freqs": np.array([0.4, 0.8])}
+    path = save_model(tmp_path / "sub" / "m.pt", net, in_norm, out_norm, meta)
+    assert path.exists()
+    assert [p.name for p in path.parent.iterdir()] == ["m.pt"]  # no temp file left
+    net2, in2, out2, meta2 = load_model(path)
+    assert not net2.training
+    assert net2.config == net.config
+    x = np.random.default_rng(2).normal(size=(30, N_INPUTS))
+    np.testing.assert_array_equal(
+        _torch_predict(net, in_norm, out_norm, x), _torch_predict(net2, in2, out2, x)
+    )
+    for a, b in ((in_norm, in2), (out_norm, out2)):
+        np.testing.assert_array_equal(a.mean, b.mean)
+        np.testing.assert_array_equal(a.std, b.std)
+    assert meta2 == {"task": "wiping", "vfil": True, "f0": 0.6, "freqs": [0.4, 0.8]}
+
+
+def test_save_refuses_odd_meta(tmp_path) -> None:
+    in_norm, out_norm = _norms()
+    with pytest.raises(ConfigError, match="meta"):
+        save_model(tmp_path / "m.pt", _net(), in_norm, out_norm, {"bad": object()})
+    assert not (tmp_path / "m.pt").exists()
+
+
+def test_load_missing_and_corrupt(tmp_path) -> None:
+    missing = tmp_path / "nothere.pt"
+    with pytest.raises(FileNotFoundError, match="nothere.pt"):
+        load_model(missing)
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"this is not a model file")
+    with pytest.raises(ModelFileError, match="corrupt.pt"):
+        load_model(corrupt)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    with pytest.raises(ModelFileError, match="foreign.pt"):
+        load_model(foreign)
+    # a truncated real file
+    in_norm, out_norm = _norms()
+    good = save_model(tmp_path / "good.pt", _net(), in_norm, out_norm, {})
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(good.read_bytes()[:200])
+    with pytest.raises(ModelFileError, match="truncated.pt"):
+        load_model(truncated)
+
+
+# ----------------------------------------------------------------------------- StepPredictor
+
+
+def test_step_predictor_matches_torch() -> None:
+    net = _net(3)
+    in_norm, out_norm = _norms(3)
+    x = np.random.default_rng(4).normal(size=(50, N_INPUTS)) * 3.0 + 1.0
+    ref = _torch_predict(net, in_norm, out_norm, x)
+    pred = StepPredictor(net, in_norm, out_norm)
+    got = np.stack([pred.step(xt) for xt in x])
+    assert got.shape == (50, N_OUTPUTS)
+    np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-5)
+    # against the same model in float64 the agreement is much tighter
+    ref64 = _torch_predict(net.double(), in_norm, out_norm, x)
+    np.testing.assert_allclose(got, ref64, rtol=1e-10, atol=1e-10)
+    # reset starts a new trial
+    pred.reset()
+    np.testing.assert_allclose(pred.step(x[0]), got[0], rtol=1e-12, atol=1e-12)
+
+
+def test_step_predictor_batch_matches_torch() -> None:
+    net = _net(5)
+    in_norm, out_norm = _norms(5)
+    rng = np.random.default_rng(6)
+    xb = rng.normal(size=(3, 50, N_INPUTS)) * 2.0
+    refs = [_torch_predict(net, in_norm, out_norm, xb[b]) for b in range(3)]
+    pred = StepPredictor(net, in_norm, out_norm)
+    pred.reset(batch=3)
+    got = np.stack([pred.step_batch(xb[:, t]) for t in range(50)], axis=1)
+    assert got.shape == (3, 50, N_OUTPUTS)
+    for b in range(3):
+        np.testing.assert_allclose(got[b], refs[b], rtol=1e-5, atol=1e-5)
+    with pytest.raises(ConfigError):
+        pred.step(xb[0, 0])  # batch state
+    with pytest.raises(ConfigError):
+        pred.step_batch(xb[:2, 0])  # wrong batch size
+    pred.reset()
+    with pytest.raises(ConfigError):
+        pred.step(np.zeros(21))
+
+
+def test_step_output_is_not_overwritten() -> None:
+    pred = StepPredictor(_net(), *_norms())
+    a = pred.step(np.ones(N_INPUTS))
+    a_copy = a.copy()
+    pred.step(np.zeros(N_INPUTS))
+    np.testing.assert_array_equal(a, a_copy)
+
+
+# ----------------------------------------------------------------------------- training
+
+
+def test_training_reduces_loss() -> None:
+    xs, ys = _sine_data()
+    res = train(xs, ys, epochs=40, lr=1e-2, batch_size=2, progress=False, **SMALL)
+    assert len(res.losses) == 40
+    assert res.losses[-1] < 0.3 * res.losses[0]
+    assert not res.net.training
+    # the teacher-forcing target is outputs[t+1]: check the reported loss definition
+    x = torch.from_numpy(res.in_norm.transform(xs[0][:-1])).float()[None]
+    with torch.no_grad():
+        pred, _ = res.net(x)
+    target = res.out_norm.transform(ys[0][1:])
+    mse = float(np.mean((pred[0].double().numpy() - target) ** 2))
+    assert mse < 0.3 * res.losses[0]
+
+
+def test_training_windows_and_unequal_lengths() -> None:
+    xs, ys = _sine_data(n_seq=3, T=30)
+    xs[1], ys[1] = xs[1][:20], ys[1][:20]
+    res = train(xs, ys, epochs=3, lr=1e-2, batch_size=2, progress=False, **SMALL)
+    assert len(res.losses) == 3 and all(np.isfinite(res.losses))
+    res = train(xs, ys, epochs=3, window=8, batch_size=4, progress=False, **SMALL)
+    assert len(res.losses) == 3 and all(np.isfinite(res.losses))
+
+
+def _weights(net: VFILCNet) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in net.state_dict().items()}
+
+
+def _assert_same(a: VFILCNet, b: VFILCNet) -> None:
+    wa, wb = _weights(a), _weights(b)
+    assert wa.keys() == wb.keys()
+    for k in wa:
+        assert torch.equal(wa[k], wb[k]), k
+
+
+def test_same_seed_same_weights() -> None:
+    xs, ys = _sine_data()
+    kw = {"epochs": 3, "lr": 1e-3, "batch_size": 3, "window": 10, "progress": False, **SMALL}
+    torch.manual_seed(123)
+    before = torch.rand(1)
+    torch.manual_seed(123)
+    a = train(xs, ys, seed=7, **kw)
+    after = torch.rand(1)
+    assert torch.equal(before, after)  # the caller's torch RNG is left alone
+    b = train(xs, ys, seed=7, **kw)
+    _assert_same(a.net, b.net)
+    assert a.losses == b.losses
+    c = train(xs, ys, seed=8, **kw)
+    assert not torch.equal(a.net.fc.weight, c.net.fc.weight)
+
+
+def test_resume_equals_uninterrupted(tmp_path) -> None:
+    xs, ys = _sine_data()
+    kw = {"lr": 1e-3, "batch_size": 3, "window": 10, "seed": 2, "progress": False, **SMALL}
+    straight = train(xs, ys, epochs=6, **kw)
+    ckpt = tmp_path / "ckpt.pt"
+    first = train(xs, ys, epochs=3, checkpoint_path=ckpt, checkpoint_every=2, **kw)
+    assert ckpt.exists() and len(first.losses) == 3
+    resumed = train(xs, ys, epochs=6, checkpoint_path=ckpt, checkpoint_every=2, **kw)
+    assert resumed.losses == straight.losses
+    _assert_same(resumed.net, straight.net)
+    # finished: asking again for 6 epochs returns the same without training
+    again = train(xs, ys, epochs=6, checkpoint_path=ckpt, **kw)
+    assert again.losses == straight.losses
+    _assert_same(again.net, straight.net)
+    with pytest.raises(ConfigError, match="epochs"):
+        train(xs, ys, epochs=4, checkpoint_path=ckpt, **kw)
+    # another configuration refuses the checkpoint unless told not to resume
+    other = {**kw, "lr": 2e-3}
+    with pytest.raises(ConfigError, match="checkpoint_path"):
+        train(xs, ys, epochs=6, checkpoint_path=ckpt, **other)
+    fresh = train(xs, ys, epochs=1, checkpoint_path=ckpt, resume=False, **other)
+    assert len(fresh.losses) == 1
+
+
+def test_resume_after_real_interruption(tmp_path, monkeypatch) -> None:
+    """A run killed mid-way resumes from its last periodic checkpoint and ends identically."""
+    import vfilc.model as model
+
+    xs, ys = _sine_data()
+    kw = {"lr": 1e-3, "batch_size": 3, "window": 10, "seed": 4, "progress": False, **SMALL}
+    straight = train(xs, ys, epochs=6, **kw)
+    ckpt = tmp_path / "ckpt.pt"
+    real = model._epoch_batches
+
+    def dies_in_epoch_3(lengths, window, batch_size, seed, epoch):
+        if epoch == 3:
+            raise KeyboardInterrupt
+        return real(lengths, window, batch_size, seed, epoch)
+
+    monkeypatch.setattr(model, "_epoch_batches", dies_in_epoch_3)
+    with pytest.raises(KeyboardInterrupt):
+        train(xs, ys, epochs=6, checkpoint_path=ckpt, checkpoint_every=2, **kw)
+    monkeypatch.setattr(model, "_epoch_batches", real)
+    assert torch.load(ckpt, weights_only=True)["epoch"] == 2  # epoch 3 was lost
+    resumed = train(xs, ys, epochs=6, checkpoint_path=ckpt, checkpoint_every=2, **kw)
+    assert resumed.losses == straight.losses
+    _assert_same(resumed.net, straight.net)
+
+
+def test_corrupt_checkpoint_names_file(tmp_path) -> None:
+    xs, ys = _sine_data(n_seq=2, T=12)
+    ckpt = tmp_path / "broken_ckpt.pt"
+    ckpt.write_bytes(b"garbage")
+    with pytest.raises(ModelFileError, match="broken_ckpt.pt"):
+        train(xs, ys, epochs=1, checkpoint_path=ckpt, progress=False, **SMALL)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"epochs": 0}, "epochs"),
+        ({"epochs": 2.5}, "epochs"),
+        ({"epochs": True}, "epochs"),
+        ({"batch_size": 0}, "batch_size"),
+        ({"lr": 0.0}, "lr"),
+        ({"lr": float("nan")}, "lr"),
+        ({"lr": float("inf")}, "lr"),
+        ({"lr": "0.1"}, "lr"),
+        ({"seed": -1}, "seed"),
+        ({"window": 0}, "window"),
+        ({"window": 1000}, "window"),
+        ({"hidden": 0}, "hidden"),
+        ({"num_layers": 0}, "num_layers"),
+        ({"checkpoint_every": 0}, "checkpoint_every"),
+    ],
+)
+def test_bad_arguments(kwargs: dict, name: str) -> None:
+    xs, ys = _sine_data(n_seq=2, T=12)
+    args = {"epochs": 1, "progress": False, **SMALL, **kwargs}
+    with pytest.raises(ConfigError, match=name):
+        train(xs, ys, **args)
+
+
+def test_bad_sequences() -> None:
+    xs, ys = _sine_data(n_seq=2, T=12)
+    kw = {"epochs": 1, "progress": False, **SMALL}
+    with pytest.raises(ConfigError, match=r"sequences_in\[1\]"):
+        train([xs[0], xs[1][:, :21]], ys, **kw)
+    with pytest.raises(ConfigError, match=r"sequences_out\[0\]"):
+        train(xs, [ys[0][:, :41], ys[1]], **kw)
+    with pytest.raises(ConfigError, match="sequences_in"):
+        train([], ys, **kw)
+    with pytest.raises(ConfigError, match="sequences_in"):
+        train(xs[:1], ys, **kw)
+    with pytest.raises(ConfigError, match=r"sequences_in\[0\]"):
+        train([xs[0][:5], xs[1]], ys, **kw)
+    bad = xs[0].copy()
+    bad[3, 4] = np.nan
+    with pytest.raises(ConfigError, match=r"sequences_in\[0\]"):
+        train([bad, xs[1]], ys, **kw)
