@@ -1,0 +1,63 @@
+# vfilc-book: the whole companion from nothing.
+#   make reproduce            every chapter through papermill, then the book
+#   make reproduce PROFILE=ci the same code on fewer trials, iterations, epochs
+#   make test                 lint, format check and the test suite
+#   make book                 rebuild the book from the executed chapters
+#   make lab                  JupyterLab on the source notebooks
+# Targets set themselves up: the first one creates .venv from requirements.txt.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+PROFILE ?= full
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.vfilc-installed
+export PYTHONHASHSEED := 0
+
+.PHONY: all reproduce chapters book test lint lab clean freeze strip bench setup
+
+all: reproduce
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -r requirements.txt
+	$(BIN)/python -m pip install --quiet --no-deps -e .
+	$(BIN)/python -m ipykernel install --sys-prefix --name vfilc --display-name "vfilc (.venv)"
+	@touch $@
+
+reproduce: $(STAMP)
+	$(BIN)/python -m vfilc.reproduce all --profile "$(PROFILE)"
+
+chapters: $(STAMP)
+	$(BIN)/python -m vfilc.reproduce notebook notebooks/[0-9][0-9]_*.ipynb --profile "$(PROFILE)"
+
+book: $(STAMP)
+	$(BIN)/python -m vfilc.reproduce book
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+test: lint
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_model_step.py
+	@if [ -f benchmarks/bench_bilateral.py ]; then $(BIN)/python benchmarks/bench_bilateral.py; fi
+
+lab: $(STAMP)
+	$(BIN)/jupyter lab --notebook-dir=notebooks
+
+strip: $(STAMP)
+	$(BIN)/nbstripout --keep-id notebooks/*.ipynb
+
+freeze: $(STAMP)
+	$(BIN)/python -m pip freeze --exclude-editable | sed 's/^torch==2.13.0+cpu$$/torch==2.13.0/' > requirements.lock.txt
+	@echo "wrote requirements.lock.txt; merge it into requirements.txt below the header"
+
+clean:
+	rm -rf book/_build book/chapters/*.ipynb book/chapters/.*.ipynb data/results data/timings.csv

@@ -1,0 +1,33 @@
+# Jupyter Book 1.x (Sphinx). The book renders notebooks that papermill has
+# already executed into book/chapters/; it never executes anything itself.
+title: "VFILC, rebuilt in simulation"
+author: the vfilc-book developers
+copyright: "2026"
+logo: ""
+only_build_toc_files: true
+
+execute:
+  execute_notebooks: "off"
+
+bibtex_bibfiles:
+  - references.bib
+
+parse:
+  myst_enable_extensions:
+    - dollarmath
+    - amsmath
+
+html:
+  use_issues_button: false
+  use_repository_button: false
+  home_page_in_navbar: true
+
+latex:
+  latex_documents:
+    targetname: vfilc-book.tex
+
+sphinx:
+  config:
+    bibtex_reference_style: author_year
+    nitpicky: true
+    html_show_copyright: false

@@ -1,0 +1,166 @@
+"""Run the chapters: every source notebook through papermill, then the book.
+
+``python -m vfilc.reproduce all --profile ci`` is what ``make reproduce`` calls.
+Each notebook in ``notebooks/`` is executed with the ``profile`` parameter
+into ``book/chapters/`` (written under a temporary name and moved into place
+only when it ran through, so a failed run never leaves a half chapter
+behind), its wall time is appended to ``data/timings.csv``, and a failing
+cell stops the run with the cell and the error that failed.  ``book`` builds
+the Jupyter Book from the executed chapters, refusing to start if one is
+missing and turning every Sphinx warning (broken reference, missing figure)
+into an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as dt
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from .config import DATA_DIR, ROOT, ConfigError, check_profile
+
+__all__ = ["source_notebooks", "run_notebook", "build_book", "main"]
+
+NOTEBOOKS = ROOT / "notebooks"
+BOOK = ROOT / "book"
+CHAPTERS = BOOK / "chapters"
+KERNEL = "vfilc"
+
+
+def source_notebooks() -> list[Path]:
+    """The chapters' source notebooks, in book order (their file names sort)."""
+    return sorted(NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
+
+
+def _record_time(stage: str, profile: str, seconds: float, ok: bool) -> None:
+    path = DATA_DIR / "timings.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    new = not path.exists()
+    with path.open("a", newline="") as fh:
+        w = csv.writer(fh)
+        if new:
+            w.writerow(["stage", "profile", "seconds", "ok", "finished_utc"])
+        now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+        w.writerow([stage, profile, f"{seconds:.1f}", int(ok), now])
+
+
+def run_notebook(source: Path, profile: str, *, out_dir: Path = CHAPTERS) -> Path:
+    """Execute one source notebook with ``profile`` into ``out_dir``; return the chapter."""
+    import papermill as pm
+    from papermill.exceptions import PapermillExecutionError
+
+    prof = check_profile(profile)
+    source = Path(source)
+    if not source.is_file():
+        raise ConfigError(f"notebook {source} does not exist")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / source.name
+    partial = out_dir / f".{source.stem}.partial.ipynb"
+    t0 = time.perf_counter()
+    print(f"== {source.name} (profile {prof.name})", flush=True)
+    try:
+        pm.execute_notebook(
+            str(source),
+            str(partial),
+            parameters={"profile": prof.name},
+            kernel_name=KERNEL,
+            cwd=str(ROOT),
+            progress_bar=sys.stderr.isatty() or bool(os.environ.get("CI")),
+        )
+    except PapermillExecutionError as err:
+        _record_time(source.stem, prof.name, time.perf_counter() - t0, False)
+        failed = out_dir / f".{source.stem}.failed.ipynb"
+        if partial.exists():
+            os.replace(partial, failed)
+        raise RuntimeError(
+            f"{source.name} failed in cell {err.cell_index} (execution count {err.exec_count}):\n"
+            f"--- cell source ---\n{err.source}\n--- error ---\n{err.ename}: {err.evalue}\n"
+            f"The executed notebook with the traceback is {failed}"
+        ) from None
+    os.replace(partial, target)
+    seconds = time.perf_counter() - t0
+    _record_time(source.stem, prof.name, seconds, True)
+    print(f"   {source.name} done in {seconds:.1f} s -> {target.relative_to(ROOT)}", flush=True)
+    return target
+
+
+def _toc_chapters() -> list[str]:
+    import yaml
+
+    toc = yaml.safe_load((BOOK / "_toc.yml").read_text())
+    files: list[str] = []
+
+    def walk(node: object) -> None:
+        if isinstance(node, dict):
+            if "file" in node:
+                files.append(str(node["file"]))
+            for v in node.values():
+                walk(v)
+        elif isinstance(node, list):
+            for v in node:
+                walk(v)
+
+    walk(toc)
+    return [f for f in files if f.startswith("chapters/")]
+
+
+def build_book(*, strict: bool = True) -> Path:
+    """Build the book from the executed chapters; fail on any warning when ``strict``."""
+    missing = [f for f in _toc_chapters() if not (BOOK / f"{f}.ipynb").exists()]
+    if missing:
+        names = ", ".join(f"book/{m}.ipynb" for m in missing)
+        raise ConfigError(
+            f"the book needs executed chapters that are missing: {names}. "
+            "Run `make reproduce` (or `make reproduce PROFILE=ci`) to generate them."
+        )
+    cmd = [str(Path(sys.executable).with_name("jupyter-book")), "build", str(BOOK)]
+    if strict:
+        cmd += ["-W", "-n", "--keep-going"]
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, cwd=ROOT)
+    _record_time("book", "-", time.perf_counter() - t0, done.returncode == 0)
+    if done.returncode != 0:
+        raise RuntimeError("the book build failed (warnings count as errors); see above")
+    index = BOOK / "_build" / "html" / "index.html"
+    print(f"book: {index}")
+    return index
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m vfilc.reproduce", description=__doc__)
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    p_all = sub.add_parser("all", help="execute every chapter, then build the book")
+    p_all.add_argument("--profile", default="full")
+    p_nb = sub.add_parser("notebook", help="execute the named source notebooks")
+    p_nb.add_argument("notebooks", nargs="+", type=Path)
+    p_nb.add_argument("--profile", default="full")
+    sub.add_parser("book", help="build the book from the executed chapters")
+    args = parser.parse_args(argv)
+    try:
+        if args.cmd in ("all", "notebook"):
+            check_profile(args.profile, "PROFILE")  # refuse before any work starts
+            todo = source_notebooks() if args.cmd == "all" else args.notebooks
+            for nb in todo:
+                if not Path(nb).is_file():
+                    raise ConfigError(f"notebook {nb} does not exist")
+            for nb in todo:
+                run_notebook(nb, args.profile)
+        if args.cmd in ("all", "book"):
+            build_book()
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except RuntimeError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
