@@ -7,7 +7,12 @@ One module per concept of the paper:
 - :mod:`vfilc.frequency` the real motion frequency from peak intervals
 - :mod:`vfilc.vfil`      VFIL resampling and the non-VFIL baseline
 - :mod:`vfilc.model`     the LSTM, its normalisation, training and a fast step
+- :mod:`vfilc.robot`     the MuJoCo CRANE-X7 leader and follower (J3 locked)
+- :mod:`vfilc.control`   DOB, RFOB and four-channel bilateral control at 500 Hz
+- :mod:`vfilc.operator`  the simulated human operator holding the leader
+- :mod:`vfilc.experiment` autonomous runs: the model's clock and zeroth-order hold
 - :mod:`vfilc.plots`     the paper's figure kinds
+- :mod:`vfilc.reproduce` notebooks through papermill, then the book
 """
 
 __version__ = "0.1.0"

@@ -240,3 +240,33 @@ def check_profile(value: object, name: str = "profile") -> Profile:
 ROOT: Path = Path(__file__).resolve().parent.parent
 #: what runs produce; ``VFILC_DATA`` moves it (tests use a temporary folder)
 DATA_DIR: Path = Path(os.environ.get("VFILC_DATA", ROOT / "data"))
+
+
+# --- robot and control (issue 3) ---
+# CRANE-X7 leader/follower under four-channel bilateral control.  Sources: the
+# reference sheet crane_x7.md (rt-net/crane_x7_description, ROBOTIS e-manual and
+# the lab code of the same lineage as Saigusa et al.).  The order of every tuple
+# below is LEARNED_JOINTS: j1 j2 j4 j5 j6 j7 grip (J3 is locked).
+
+#: Joint velocity limit of the URDF (46 rpm, the XM430 no-load speed), rad/s.
+VELOCITY_LIMIT: float = 4.8171
+#: Dynamixel X-series encoder resolution, counts per revolution.
+ENCODER_COUNTS: int = 4096
+#: Stall torque at 12 V (N·m): XM540-W270 on J2, XM430-W350 on every other axis.
+TORQUE_LIMIT: tuple[float, ...] = (4.1, 10.6, 4.1, 4.1, 4.1, 4.1, 4.1)
+#: Nominal inertia J of the DOB/RFOB and of the position part (kg·m²).
+NOMINAL_INERTIA: tuple[float, ...] = (0.012258, 0.11299, 0.04, 0.005676, 0.0066, 0.006281, 0.006891)
+#: Viscous friction D of the RFOB (N·m·s/rad).
+VISCOUS_FRICTION: tuple[float, ...] = (0.0501, 0.0, 0.0, 0.040, 0.0391, 0.05, 0.021)
+#: Position gain Kp (1/s²) and velocity gain Kd (1/s) of the position part J/2·(KpΔθ + KdΔω).
+BILATERAL_KP: tuple[float, ...] = (256.0, 196.0, 144.0, 289.0, 324.0, 144.0, 324.0)
+BILATERAL_KD: tuple[float, ...] = (40.0, 28.0, 24.0, 34.0, 36.0, 24.0, 36.0)
+#: Force gain Kf of the force part Kf/2·(−τ_l − τ_f).
+BILATERAL_KF: tuple[float, ...] = (0.70, 0.70, 1.0, 0.80, 1.0, 0.80, 1.0)
+#: DOB and RFOB low-pass cutoff g (rad/s).
+OBSERVER_CUTOFF: tuple[float, ...] = (15.0, 15.0, 20.0, 20.0, 20.0, 20.0, 20.0)
+#: Cutoff of the pseudo-differentiation that turns encoder angles into velocity (rad/s).
+#: Not in the reference sheet: chosen here (see assets/crane_x7/README.md).
+VELOCITY_CUTOFF: float = 50.0
+#: Home posture of the learned joints (rad): the hand above the table in front of the base.
+HOME_POSTURE: tuple[float, ...] = (0.0, -0.3, -1.5, 0.0, -1.0, 0.0, 0.3)
