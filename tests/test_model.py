@@ -305,10 +305,10 @@ def test_resume_after_real_interruption(tmp_path, monkeypatch) -> None:
     ckpt = tmp_path / "ckpt.pt"
     real = model._epoch_batches
 
-    def dies_in_epoch_3(lengths, window, batch_size, seed, epoch):
+    def dies_in_epoch_3(lengths, window, batch_size, seed, epoch, *rest):
         if epoch == 3:
             raise KeyboardInterrupt
-        return real(lengths, window, batch_size, seed, epoch)
+        return real(lengths, window, batch_size, seed, epoch, *rest)
 
     monkeypatch.setattr(model, "_epoch_batches", dies_in_epoch_3)
     with pytest.raises(KeyboardInterrupt):
@@ -371,3 +371,15 @@ def test_bad_sequences() -> None:
     bad[3, 4] = np.nan
     with pytest.raises(ConfigError, match=r"sequences_in\[0\]"):
         train([bad, xs[1]], ys, **kw)
+
+
+def test_windows_per_sequence_sets_the_epoch_size():
+    from vfilc.model import _epoch_batches
+
+    full = _epoch_batches([100, 300], 10, 4, 0, 0)
+    one = _epoch_batches([100, 300], 10, 4, 0, 0, per_sequence=1)
+    assert sum(len(b) for b in full) == 10 + 30
+    assert sum(len(b) for b in one) == 2
+    assert sorted(k for b in one for k, _, _ in b) == [0, 1]
+    with pytest.raises(ConfigError, match="windows_per_sequence"):
+        train([np.zeros((20, 22))], [np.zeros((20, 42))], epochs=1, windows_per_sequence=2)

@@ -214,14 +214,29 @@ class Profile:
     window_s: float  #: length of the training windows in model steps' seconds
     max_retries: int  #: failed attempts allowed per iteration before the trial is reported
     demo_s: float  #: length of one demonstration in seconds
+    num_layers: int  #: stacked LSTM layers of the trained models
 
 
 PROFILES: dict[str, Profile] = {
     "full": Profile(
-        "full", n_trials=5, n_iterations=10, epochs=300, window_s=12.0, max_retries=5, demo_s=40.0
+        "full",
+        n_trials=5,
+        n_iterations=10,
+        epochs=300,
+        window_s=12.0,
+        max_retries=5,
+        demo_s=40.0,
+        num_layers=8,
     ),
     "ci": Profile(
-        "ci", n_trials=2, n_iterations=4, epochs=20, window_s=8.0, max_retries=3, demo_s=20.0
+        "ci",
+        n_trials=2,
+        n_iterations=4,
+        epochs=20,
+        window_s=8.0,
+        max_retries=3,
+        demo_s=20.0,
+        num_layers=2,
     ),
 }
 

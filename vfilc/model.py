@@ -409,7 +409,12 @@ def _fingerprint(xs: list[np.ndarray], ys: list[np.ndarray]) -> str:
 
 
 def _epoch_batches(
-    lengths: list[int], window: int | None, batch_size: int, seed: int, epoch: int
+    lengths: list[int],
+    window: int | None,
+    batch_size: int,
+    seed: int,
+    epoch: int,
+    per_sequence: int | None = None,
 ) -> list[list[tuple[int, int, int]]]:
     """The ``(sequence, start, length)`` samples of one epoch, shuffled and batched.
 
@@ -422,7 +427,8 @@ def _epoch_batches(
         if window is None:
             samples.append((k, 0, n))
         else:
-            count = -(-n // window)  # ceil: an epoch sees about as many steps as the data
+            # default: ceil, so that an epoch sees about as many steps as the data holds
+            count = per_sequence if per_sequence is not None else -(-n // window)
             for s in rng.integers(0, n - window + 1, size=count):
                 samples.append((k, int(s), window))
     order = rng.permutation(len(samples))
@@ -457,6 +463,7 @@ def train(
     lr: float = 1e-4,
     batch_size: int = 20,
     window: int | None = None,
+    windows_per_sequence: int | None = None,
     seed: int = 0,
     num_layers: int = DEFAULT_NUM_LAYERS,
     hidden: int = DEFAULT_HIDDEN,
@@ -474,8 +481,9 @@ def train(
     normalisers are fitted on all given steps.
 
     ``window`` (model steps): if set, every epoch cuts ``ceil((T_k - 1) / window)`` random
-    windows of that length from each episode (each starting from a zero LSTM state);
-    otherwise each episode is used whole (unequal lengths are padded and masked).
+    windows of that length from each episode (each starting from a zero LSTM state), or
+    ``windows_per_sequence`` of them if that is given; otherwise each episode is used whole
+    (unequal lengths are padded and masked).
 
     Reproducibility: weights are initialised under ``torch.manual_seed(seed)`` (the caller's
     global torch RNG is left untouched) and the windows and order of epoch ``e`` come from
@@ -509,6 +517,10 @@ def train(
                 f"{a.shape[0]} vs {b.shape[0]}"
             )
     lengths = [a.shape[0] - 1 for a in xs_raw]
+    if windows_per_sequence is not None:
+        windows_per_sequence = check_positive_int(windows_per_sequence, "windows_per_sequence")
+        if window is None:
+            raise ConfigError("windows_per_sequence needs a window")
     if window is not None:
         window = check_positive_int(window, "window")
         if window > min(lengths):
@@ -536,6 +548,7 @@ def train(
         "lr": lr,
         "batch_size": batch_size,
         "window": window,
+        "windows_per_sequence": windows_per_sequence,
         "seed": seed,
         "data": _fingerprint(xs_raw, ys_raw),
     }
@@ -594,7 +607,7 @@ def train(
     )
     for epoch in bar:
         batch_losses = []
-        for batch in _epoch_batches(lengths, window, batch_size, seed, epoch):
+        for batch in _epoch_batches(lengths, window, batch_size, seed, epoch, windows_per_sequence):
             x, y, mask = _make_batch(batch, xs, ys)
             pred, _ = net(x)
             if mask is None:
