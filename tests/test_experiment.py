@@ -115,3 +115,72 @@ def test_bad_parameters_refused_before_running():
         ModelLeader(Counter(), "vfilc", -1.0, 0.5, 1.0, 15.0)
     with pytest.raises(ConfigError, match="exceeds"):
         model_step_ticks(600.0, 100)
+
+
+class Replay(Counter):
+    """A stand-in model that plays a J2 sinusoid at f0 in model time, whatever it sees."""
+
+    def __init__(self, f0, amp=0.15):
+        super().__init__()
+        self.f0, self.amp = f0, amp
+
+    def step(self, x):
+        super().step(x)
+        from vfilc.config import HOME_POSTURE
+
+        phase = 2 * np.pi * self.f0 * (self.k - 1) / 25.0
+        y = np.zeros(42)
+        y[0:7] = HOME_POSTURE
+        y[1] += self.amp * np.sin(phase)
+        y[8] = self.amp * 2 * np.pi * self.f0 * np.cos(phase)  # model-time velocity
+        return y
+
+
+class ArmOnlyEnv:
+    """The arms without task objects: enough to test the autonomous loop's timing."""
+
+    def __init__(self):
+        from vfilc.config import TASKS
+        from vfilc.robot import load_bilateral_scene
+
+        self.spec = TASKS["wiping"]  # f0 = 0.6 Hz, frequency measured on J2
+        self.scene = load_bilateral_scene()
+
+    def reset(self, seed):
+        import mujoco
+
+        from vfilc.robot import set_posture
+
+        mujoco.mj_resetData(self.scene.model, self.scene.data)
+        for arm in (self.scene.leader, self.scene.follower):
+            set_posture(self.scene.model, self.scene.data, arm)
+
+    def check_failure(self, t, theta):
+        return ""
+
+    def final_failure(self, t, trace, monitor):
+        return "speed_limit" if monitor.speed_limit else ""
+
+    def metrics(self):
+        return {}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("f_ref", [0.6, 1.2])
+def test_vfilc_replay_through_the_follower_moves_at_f_ref(f_ref):
+    from vfilc.experiment import TRAJECTORY_COLUMNS, run_iteration
+
+    it = run_iteration(ArmOnlyEnv(), Replay(0.6), "vfilc", f_ref, f_ref, seed=0, duration_s=6.0)
+    assert it.failure == ""
+    assert it.f_res == pytest.approx(f_ref, rel=0.02)
+    assert it.trajectory.shape == (3000, len(TRAJECTORY_COLUMNS))
+    assert np.diff(it.step_times).mean() == pytest.approx(0.6 / (25 * f_ref), rel=1e-3)
+
+
+@pytest.mark.slow
+def test_non_vfil_replay_stays_at_the_trained_speed():
+    from vfilc.experiment import run_iteration
+
+    it = run_iteration(ArmOnlyEnv(), Replay(0.6), "non_vfil", 1.2, 1.2, seed=0, duration_s=6.0)
+    assert it.f_res == pytest.approx(0.6, rel=0.02)  # 25 Hz clock: the motion is not sped up
+    assert np.all(np.diff(np.rint(it.step_times * 500)) == 20)

@@ -19,10 +19,21 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
+import mujoco
 import numpy as np
 
-from .config import CONTROL_HZ, MODEL_HZ, ConfigError, check_frequency
+from .config import (
+    CONTROL_HZ,
+    EPISODE_S,
+    LEARNED_JOINTS,
+    MODEL_HZ,
+    ConfigError,
+    check_frequency,
+)
+from .control import AutonomousController
+from .frequency import measure_frequency
 
 __all__ = [
     "METHODS",
@@ -31,6 +42,9 @@ __all__ = [
     "model_step_ticks",
     "Predictor",
     "ModelLeader",
+    "Iteration",
+    "TRAJECTORY_COLUMNS",
+    "run_iteration",
 ]
 
 #: The two ways a model is run: VFILC (VFIL in its first iteration) and the baseline.
@@ -171,3 +185,82 @@ class ModelLeader:
         if self._held is None:
             raise RuntimeError(f"ModelLeader called at t={t} before its first model step")
         return self._held
+
+
+# --- one iteration and one trial -------------------------------------------------
+
+
+@dataclass
+class Iteration:
+    """What one autonomous iteration left behind."""
+
+    f_res: float  #: NaN when the iteration failed or its frequency was not measurable
+    failure: str  #: empty on success
+    trajectory: np.ndarray  #: (ticks, 1 + 21): t, follower q, dq, tau (sensed) per tick
+    step_times: np.ndarray  #: times (s) of the model's steps
+    metrics: dict[str, float] = field(default_factory=dict)
+
+
+#: Column names of :attr:`Iteration.trajectory` (the demonstrations' scheme, follower side).
+TRAJECTORY_COLUMNS: tuple[str, ...] = ("t",) + tuple(
+    f"follower_{j}_{k}" for k in ("q", "dq", "tau") for j in LEARNED_JOINTS
+)
+
+
+def run_iteration(
+    env: Any,
+    predictor: Predictor,
+    method: str,
+    f_ref: float,
+    label: float,
+    *,
+    seed: int,
+    duration_s: float = EPISODE_S,
+) -> Iteration:
+    """One 15 s autonomous iteration of ``env``'s task with the model at ``f_ref``.
+
+    The scene is reset to the task's initial state (seeded noise), the model
+    replaces the leader at its own clock (:class:`ModelLeader`), and the
+    follower runs the four-channel follower law at 500 Hz.  The task's
+    per-tick check can end the iteration early (grasp lost, instability);
+    at the end the task's criteria decide success, and the real frequency
+    is measured on the task's joint.
+    """
+    method = check_method(method)
+    spec = env.spec
+    env.reset(seed)
+    leader = ModelLeader(predictor, method, f_ref, spec.f0, label, duration_s)
+    ctrl = AutonomousController(env.scene, leader)
+    fo = ctrl.follower
+    leader.read_follower = lambda: (fo.theta, fo.omega, fo.tau_res)
+    m, d = env.scene.model, env.scene.data
+    n_ticks = int(round(duration_s * CONTROL_HZ))
+    traj = np.full((n_ticks, len(TRAJECTORY_COLUMNS)), np.nan)
+    failure = ""
+    n = 0
+    with np.errstate(all="ignore"):
+        for n in range(n_ticks):
+            ctrl.step()
+            traj[n, 0] = d.time
+            traj[n, 1:8] = fo.theta
+            traj[n, 8:15] = fo.omega
+            traj[n, 15:22] = fo.tau_res
+            failure = env.check_failure(d.time, fo.theta)
+            if failure:
+                break
+            mujoco.mj_step(m, d)
+            if not np.isfinite(d.qpos).all() or not np.isfinite(d.qvel).all():
+                failure = "unstable_simulation"
+                break
+    traj = traj[: n + 1]
+    j = LEARNED_JOINTS.index(spec.measure_joint)
+    if not failure:
+        failure = env.final_failure(d.time, traj[:, 1 + j], ctrl.monitor)
+    f_res = math.nan
+    if not failure:
+        meas = measure_frequency(traj[:, 1 + j])
+        if meas.measurable:
+            f_res = meas.f
+        else:
+            failure = "not_measurable"
+    return Iteration(f_res, failure, traj, leader.step_times, dict(env.metrics()))
