@@ -184,3 +184,80 @@ def test_non_vfil_replay_stays_at_the_trained_speed():
     it = run_iteration(ArmOnlyEnv(), Replay(0.6), "non_vfil", 1.2, 1.2, seed=0, duration_s=6.0)
     assert it.f_res == pytest.approx(0.6, rel=0.02)  # 25 Hz clock: the motion is not sped up
     assert np.all(np.diff(np.rint(it.step_times * 500)) == 20)
+
+
+class FlakyEnv(ArmOnlyEnv):
+    """Fails the attempts whose running number is in ``fail_on`` (speed-limit style)."""
+
+    def __init__(self, fail_on):
+        super().__init__()
+        self.fail_on, self.calls = set(fail_on), 0
+
+    def reset(self, seed):
+        super().reset(seed)
+        self.calls += 1
+
+    def final_failure(self, t, trace, monitor):
+        return "speed_limit" if self.calls in self.fail_on else ""
+
+
+@pytest.mark.slow
+def test_trial_table_follows_equation_1_with_failed_attempts_skipped(tmp_path):
+    import pandas as pd
+
+    from vfilc.experiment import TrialSpec, ilc_violations, run_trial
+
+    spec = TrialSpec(
+        "wiping", "vfilc", "h10cm", 1.2, "basic", 0, 3, 2, "unused", 7, trajectory_dir=str(tmp_path)
+    )
+    table = run_trial(spec, env=FlakyEnv(fail_on={2}), predictor=Replay(0.6, amp=0.1))
+    assert list(zip(table.iteration, table.attempt, table.success, strict=True)) == [
+        (1, 0, True),
+        (2, 0, False),
+        (2, 1, True),
+        (3, 0, True),
+    ]
+    assert table.failure.tolist() == ["", "speed_limit", "", ""]
+    assert ilc_violations(table) == []
+    assert table.f_ref.iloc[0] == 1.2 and table.f_ref.iloc[1] == table.f_ref.iloc[2]
+    assert bool(table.complete.all())
+    # a tampered reference is caught
+    bad = table.copy()
+    bad.loc[3, "f_ref"] += 0.01
+    assert len(ilc_violations(bad)) == 1
+    # every attempt's trajectory and model step times are on disk
+    traj = pd.read_parquet(tmp_path / f"{spec.name}.parquet")
+    steps = pd.read_parquet(tmp_path / f"{spec.name}_steps.parquet")
+    assert sorted(set(zip(traj.iteration, traj.attempt, strict=True))) == [
+        (1, 0),
+        (2, 0),
+        (2, 1),
+        (3, 0),
+    ]
+    for (i, a), s in steps.groupby(["iteration", "attempt"]):
+        f_ref = table[(table.iteration == i) & (table.attempt == a)].f_ref.iloc[0]
+        assert np.diff(s.t).mean() == pytest.approx(0.6 / (25 * f_ref), rel=2e-3)
+
+
+@pytest.mark.slow
+def test_non_vfil_trial_is_one_iteration_at_the_command(tmp_path):
+    from vfilc.experiment import TrialSpec, run_trial
+
+    spec = TrialSpec("wiping", "non_vfil", "h15cm", 1.4, "basic", 1, 10, 2, "unused", 3)
+    table = run_trial(spec, env=ArmOnlyEnv(), predictor=Replay(0.6, amp=0.1))
+    assert len(table) == 1 and table.iteration.iloc[0] == 1
+    assert table.f_ref.iloc[0] == 1.4 and np.isnan(table.kp.iloc[0])
+    assert table.f_res.iloc[0] == pytest.approx(0.6, rel=0.03)
+
+
+def test_trial_spec_refuses_bad_input():
+    from vfilc.experiment import TrialSpec
+
+    with pytest.raises(ConfigError, match="condition"):
+        TrialSpec("wiping", "vfilc", "salt", 1.0, "basic", 0, 3, 2, "m", 0)
+    with pytest.raises(ConfigError, match="task"):
+        TrialSpec("cooking", "vfilc", "salt", 1.0, "basic", 0, 3, 2, "m", 0)
+    with pytest.raises(ConfigError, match="gain"):
+        TrialSpec("wiping", "vfilc", "h10cm", 1.0, "huge", 0, 3, 2, "m", 0)
+    with pytest.raises(ConfigError, match="f_cmd"):
+        TrialSpec("wiping", "vfilc", "h10cm", -1.0, "basic", 0, 3, 2, "m", 0)

@@ -17,8 +17,10 @@ frequency with ``f_ref``; non-VFIL keeps the label at the command.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -31,6 +33,10 @@ from .config import (
     MODEL_HZ,
     ConfigError,
     check_frequency,
+    check_gains,
+    check_positive_int,
+    check_seed,
+    check_task,
 )
 from .control import AutonomousController
 from .frequency import measure_frequency
@@ -45,6 +51,9 @@ __all__ = [
     "Iteration",
     "TRAJECTORY_COLUMNS",
     "run_iteration",
+    "TrialSpec",
+    "run_trial",
+    "ilc_violations",
 ]
 
 #: The two ways a model is run: VFILC (VFIL in its first iteration) and the baseline.
@@ -264,3 +273,158 @@ def run_iteration(
         else:
             failure = "not_measurable"
     return Iteration(f_res, failure, traj, leader.step_times, dict(env.metrics()))
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """Everything one trial needs; picklable, so trials can run in worker processes."""
+
+    task: str
+    method: str
+    condition: str
+    f_cmd: float
+    gain_set: str
+    trial: int
+    n_iterations: int
+    max_retries: int
+    model_path: str
+    seed: int
+    trajectory_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        spec = check_task(self.task)
+        check_method(self.method)
+        if self.condition not in spec.conditions:
+            raise ConfigError(
+                f"condition: {self.condition!r} is not a condition of {self.task}; "
+                f"allowed: {list(spec.conditions)}"
+            )
+        check_frequency(self.f_cmd, "f_cmd")
+        check_gains(self.gain_set, "gain_set")
+        check_positive_int(self.n_iterations, "n_iterations")
+        check_seed(self.trial, "trial")
+        check_seed(self.seed, "seed")
+
+    @property
+    def name(self) -> str:
+        g = self.gain_set if self.method == "vfilc" else "none"
+        return f"{self.task}_{self.method}_{self.condition}_{self.f_cmd:g}Hz_{g}_t{self.trial}"
+
+
+_PREDICTORS: dict[str, Predictor] = {}
+
+
+def _predictor(path: str) -> Predictor:
+    """One predictor per model file and process (loading weights costs more than a step)."""
+    if path not in _PREDICTORS:
+        from .learning import load_task_model
+
+        _PREDICTORS[path] = load_task_model(Path(path))[0]
+    return _PREDICTORS[path]
+
+
+def _atomic_parquet(df: Any, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def run_trial(spec: TrialSpec, env: Any = None, predictor: Predictor | None = None) -> Any:
+    """One trial: VFILC over ``n_iterations`` iterations, or one non-VFIL iteration.
+
+    Returns the trial's rows of the results table (one per attempt).  With a
+    ``trajectory_dir`` the follower trajectory and the model's step times of
+    every attempt are written there, so that f_res and the sampling can be
+    checked by anyone.
+    """
+    import pandas as pd
+
+    from .ilc import run_ilc
+
+    task_spec = check_task(spec.task)
+    if env is None:
+        from .tasks import make_task
+
+        env = make_task(spec.task, spec.condition, mode="autonomous", seed=spec.seed)
+    if predictor is None:
+        predictor = _predictor(spec.model_path)
+    gains = check_gains(spec.gain_set)
+    n_iter = spec.n_iterations if spec.method == "vfilc" else 1
+    trajs: list[Any] = []
+    steps: list[Any] = []
+    metrics: dict[tuple[int, int], dict[str, float]] = {}
+
+    def plant(f_ref: float, i: int, a: int) -> tuple[float | None, str]:
+        seed = int(np.random.SeedSequence([spec.seed, i, a]).generate_state(1)[0])
+        label = f_ref if spec.method == "vfilc" else spec.f_cmd
+        it = run_iteration(env, predictor, spec.method, f_ref, label, seed=seed)
+        metrics[(i, a)] = {**it.metrics, "seed": seed}
+        if spec.trajectory_dir is not None:
+            t = pd.DataFrame(it.trajectory.astype(np.float32), columns=list(TRAJECTORY_COLUMNS))
+            t.insert(0, "attempt", a)
+            t.insert(0, "iteration", i)
+            trajs.append(t)
+            steps.append(pd.DataFrame({"iteration": i, "attempt": a, "t": it.step_times}))
+        return (it.f_res, "") if not it.failure else (None, it.failure)
+
+    attempts = run_ilc(plant, spec.f_cmd, gains, n_iter, max_retries=spec.max_retries)
+    rows = []
+    for at in attempts:
+        m = metrics[(at.iteration, at.attempt)]
+        row = {
+            "task": spec.task,
+            "method": spec.method,
+            "condition": spec.condition,
+            "f_cmd": spec.f_cmd,
+            "gain_set": spec.gain_set if spec.method == "vfilc" else "none",
+            "kp": gains.kp if spec.method == "vfilc" else math.nan,
+            "ki": gains.ki if spec.method == "vfilc" else math.nan,
+            "kd": gains.kd if spec.method == "vfilc" else math.nan,
+            "trial": spec.trial,
+            "attempt": at.attempt,
+            "iteration": at.iteration,
+            "f_ref": at.f_ref,
+            "f_res": at.f_res,
+            "success": at.success,
+            "failure": at.failure,
+            "seed": int(m["seed"]),
+            "complete": False,
+        }
+        if task_spec.name == "mixing":
+            row["spillage_g"] = float(m.get("spilled_g", math.nan))
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    done = int(table["success"].sum()) if len(table) else 0
+    table["complete"] = done == n_iter
+    if spec.trajectory_dir is not None and trajs:
+        root = Path(spec.trajectory_dir)
+        _atomic_parquet(pd.concat(trajs, ignore_index=True), root / f"{spec.name}.parquet")
+        _atomic_parquet(pd.concat(steps, ignore_index=True), root / f"{spec.name}_steps.parquet")
+    return table
+
+
+def ilc_violations(table: Any, atol: float = 1e-9) -> list[str]:
+    """Where a results table's ``f_ref`` departs from equation 1; empty when it follows it.
+
+    For each VFILC trial the references are recomputed from the recorded
+    ``f_res`` of the successful attempts alone (failed attempts are skipped by
+    the ILC and must repeat the reference of their iteration).
+    """
+    from .ilc import ilc_references
+
+    problems = []
+    vf = table[table["method"] == "vfilc"]
+    for key, tr in vf.groupby(["task", "condition", "f_cmd", "gain_set", "trial"], sort=False):
+        tr = tr.sort_values(["iteration", "attempt"])
+        ok = tr[tr["success"]]
+        gains = (float(tr["kp"].iloc[0]), float(tr["ki"].iloc[0]), float(tr["kd"].iloc[0]))
+        refs = ilc_references(float(key[2]), ok["f_res"].tolist(), gains)
+        for row in tr.itertuples():
+            want = refs[int(row.iteration) - 1]
+            if abs(float(row.f_ref) - want) > atol:
+                problems.append(
+                    f"{key} iteration {row.iteration} attempt {row.attempt}: "
+                    f"f_ref {row.f_ref} != {want} from equation 1"
+                )
+    return problems
