@@ -1,0 +1,113 @@
+"""Datasets from demonstrations and the cached training stage."""
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from vfilc import learning
+from vfilc.config import LEARNED_JOINTS, PROFILES, ConfigError
+from vfilc.frequency import measure_frequency
+from vfilc.model import INPUT_NAMES, OUTPUT_NAMES
+
+
+def fake_demo(f, seconds=12.0, hz=500):
+    """A demonstration-shaped table: every joint a sinusoid at f, follower lagging."""
+    t = np.arange(int(seconds * hz)) / hz
+    cols = {"t": t, "phase": np.where(t < 1.0, "approach", "periodic")}
+    for side, lag in (("leader", 0.0), ("follower", 0.02)):
+        for k, j in enumerate(LEARNED_JOINTS):
+            w = 2 * np.pi * f
+            a = 0.1 + 0.02 * k
+            cols[f"{side}_{j}_q"] = a * np.sin(w * (t - lag))
+            cols[f"{side}_{j}_dq"] = a * w * np.cos(w * (t - lag))
+            cols[f"{side}_{j}_tau"] = (
+                0.05 * np.sin(w * (t - lag) + 0.3) * (-1 if side == "leader" else 1)
+            )
+    return pd.DataFrame(cols)
+
+
+def write_demos(root, task, freqs):
+    d = root / "demos" / task
+    d.mkdir(parents=True)
+    rows = []
+    for i, f in enumerate(freqs):
+        demo_id = f"{task}_{i:02d}"
+        fake_demo(f).to_parquet(d / f"{demo_id}.parquet")
+        rows.append(
+            {
+                "demo_id": demo_id,
+                "frequency": f,
+                "condition": "c",
+                "seed": i,
+                "measured_frequency": f,
+                "success": True,
+            }
+        )
+    pd.DataFrame(rows).to_parquet(d / "index.parquet")
+
+
+def test_vfil_dataset_moves_every_demo_at_f0_with_scaled_velocities():
+    ins, outs = learning.build_dataset(
+        [(fake_demo(0.4), 0.4), (fake_demo(0.8), 0.8)], "wiping", "vfilc"
+    )
+    assert len(ins) == 40 and ins[0].shape[1] == len(INPUT_NAMES) == 22
+    assert outs[0].shape[1] == len(OUTPUT_NAMES) == 42
+    assert set(np.unique(ins[0][:, 0])) == {0.4} and set(np.unique(ins[-1][:, 0])) == {0.8}
+    for x in (ins[0], ins[-1]):
+        m = measure_frequency(x[:, 1], hz=25.0, smooth_s=0.0, min_interval_s=0.5)
+        assert m.f == pytest.approx(0.6, rel=0.01)  # f0 of wiping
+    # follower velocity input of the 0.8 Hz demo scaled by f0/f = 0.75
+    j1_dq = INPUT_NAMES.index("follower_j1_dq")
+    assert np.max(np.abs(ins[-1][:, j1_dq])) == pytest.approx(
+        0.1 * 2 * np.pi * 0.8 * 0.75, rel=0.01
+    )
+    # the follower part of the inputs is the follower part of the outputs
+    fol = [OUTPUT_NAMES.index(n) for n in INPUT_NAMES[1:]]
+    np.testing.assert_array_equal(ins[3][:, 1:], outs[3][:, fol])
+
+
+def test_non_vfil_dataset_keeps_real_time():
+    ins, _ = learning.build_dataset([(fake_demo(0.8), 0.8)], "wiping", "non_vfil")
+    assert len(ins) == 20
+    m = measure_frequency(ins[0][:, 1], hz=25.0, smooth_s=0.0, min_interval_s=0.5)
+    assert m.f == pytest.approx(0.8, rel=0.01)
+    j1_dq = INPUT_NAMES.index("follower_j1_dq")
+    assert np.max(np.abs(ins[0][:, j1_dq])) == pytest.approx(0.1 * 2 * np.pi * 0.8, rel=0.01)
+
+
+def test_shaking_demos_are_cut_at_100_s():
+    long = fake_demo(1.0, seconds=104.0)
+    ins, _ = learning.build_dataset([(long, 1.0)], "shaking", "non_vfil")
+    assert max(len(x) for x in ins) == 100 * 25
+
+
+def test_missing_columns_and_missing_index_are_named(tmp_path, monkeypatch):
+    with pytest.raises(ConfigError, match="lacks columns"):
+        learning.demo_matrix(pd.DataFrame({"t": [0.0]}))
+    monkeypatch.setattr(learning, "DATA_DIR", tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"index.parquet.*vfilc.demos --task mixing"):
+        learning.load_demos("mixing")
+
+
+@pytest.mark.slow
+def test_training_stage_is_cached_and_keyed(tmp_path, monkeypatch):
+    monkeypatch.setattr(learning, "DATA_DIR", tmp_path)
+    write_demos(tmp_path, "shaking", [0.8, 1.2])
+    tiny = dataclasses.replace(PROFILES["ci"], epochs=2, window_s=2.0, num_layers=1)
+    path = learning.train_task_model("shaking", "vfilc", tiny, progress=False)
+    predictor, meta = learning.load_task_model(path)
+    assert meta["task"] == "shaking" and meta["f0"] == 1.0 and meta["schedule_num_layers"] == 1
+    assert predictor.step(np.zeros(22)).shape == (42,)
+    losses = pd.read_parquet(path.parent / "losses.parquet")
+    assert list(losses["epoch"]) == [1, 2]
+
+    def no_training(*a, **k):
+        raise AssertionError("a current model must be reused, not retrained")
+
+    monkeypatch.setattr(learning, "train", no_training)
+    assert learning.train_task_model("shaking", "vfilc", tiny, progress=False) == path
+    longer = dataclasses.replace(tiny, epochs=3)
+    with pytest.raises(AssertionError, match="reused"):
+        learning.train_task_model("shaking", "vfilc", longer, progress=False)

@@ -1,0 +1,242 @@
+"""From demonstrations to trained models: the VFIL and non-VFIL datasets and their training.
+
+For every task the paper trains two models on the same demonstrations:
+
+* **VFIL** -- each demonstration of motion frequency ``f`` is normalised to the
+  task's base frequency ``f0`` (:func:`vfilc.vfil.vfil_resample`: linear
+  interpolation to ``500 f / f0`` Hz, every 20th sample at 20 offsets,
+  velocities scaled by ``f0 / f``);
+* **non-VFIL** -- the same demonstrations simply taken down to 25 Hz at 20
+  offsets (:func:`vfilc.vfil.non_vfil_resample`).
+
+Both carry the demonstration's metronome frequency as the label.  A model's
+inputs are the label and the follower's response; its outputs are the leader's
+and the follower's response of the next model step (:mod:`vfilc.model`).
+
+Training results are kept in a content-keyed folder
+``data/models/<task>_<method>/<key>/`` (:class:`vfilc.cache.Store`): the key
+hashes the demonstrations, the schedule and the code, so a changed parameter
+retrains and an unchanged one reuses; the checkpoint inside lets an
+interrupted training resume where it stopped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import model as model_mod
+from . import vfil as vfil_mod
+from .cache import Store
+from .config import DATA_DIR, MODEL_HZ, ConfigError, Profile, check_profile, check_task
+from .experiment import check_method
+from .model import INPUT_NAMES, OUTPUT_NAMES, StepPredictor, load_model, save_model, train
+
+__all__ = [
+    "VELOCITY_COLUMNS",
+    "demo_matrix",
+    "sequences_from_demo",
+    "build_dataset",
+    "TrainingSchedule",
+    "schedule_for",
+    "load_demos",
+    "train_task_model",
+    "load_task_model",
+]
+
+#: Positions of the angular velocities within :data:`vfilc.model.OUTPUT_NAMES`.
+VELOCITY_COLUMNS: tuple[int, ...] = tuple(
+    i for i, n in enumerate(OUTPUT_NAMES) if n.endswith("_dq")
+)
+_FOLLOWER_COLUMNS: tuple[int, ...] = tuple(OUTPUT_NAMES.index(n) for n in INPUT_NAMES[1:])
+
+
+def demo_matrix(demo: pd.DataFrame) -> np.ndarray:
+    """The 42 response columns of a demonstration, in :data:`OUTPUT_NAMES` order."""
+    missing = [c for c in OUTPUT_NAMES if c not in demo.columns]
+    if missing:
+        raise ConfigError(
+            f"demonstration lacks columns {missing[:4]}{'...' if len(missing) > 4 else ''}"
+        )
+    return demo[list(OUTPUT_NAMES)].to_numpy(dtype=float)
+
+
+def sequences_from_demo(
+    demo: pd.DataFrame,
+    frequency: float,
+    method: str,
+    f0: float,
+    *,
+    max_s: float | None = None,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Cut one demonstration into model input and output sequences (one per offset).
+
+    ``frequency`` is the demonstration's motion frequency (its label);
+    ``max_s`` drops the part after that many seconds (the paper keeps the
+    first 100 s of each shaking demonstration).
+    """
+    method = check_method(method)
+    x = demo_matrix(demo)
+    if max_s is not None:
+        x = x[: int(round(max_s * 500))]
+    if method == "vfilc":
+        eps = vfil_mod.vfil_resample(x, frequency, f0, velocity_cols=VELOCITY_COLUMNS)
+    else:
+        eps = vfil_mod.non_vfil_resample(x, frequency)
+    ins, outs = [], []
+    for e in eps:
+        label = np.full((len(e.data), 1), e.label)
+        ins.append(np.hstack([label, e.data[:, _FOLLOWER_COLUMNS]]))
+        outs.append(e.data)
+    return ins, outs
+
+
+def build_dataset(
+    demos: Sequence[tuple[pd.DataFrame, float]], task: str, method: str
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """All training sequences of a task for one method, from ``(demo, frequency)`` pairs."""
+    spec = check_task(task)
+    max_s = spec.extra.get("max_demo_s")
+    ins: list[np.ndarray] = []
+    outs: list[np.ndarray] = []
+    for demo, f in demos:
+        i, o = sequences_from_demo(demo, f, method, spec.f0, max_s=max_s)
+        ins += i
+        outs += o
+    if not ins:
+        raise ConfigError(f"no demonstrations to build the {task} {method} dataset from")
+    return ins, outs
+
+
+@dataclass(frozen=True)
+class TrainingSchedule:
+    """How one model is trained (the paper: 5000 epochs of whole episodes, lr 1e-4, batch 20)."""
+
+    epochs: int
+    window: int  #: model steps per training window
+    windows_per_sequence: int
+    num_layers: int
+    hidden: int = model_mod.DEFAULT_HIDDEN
+    lr: float = 1e-4
+    batch_size: int = 20
+    seed: int = 0
+
+
+def schedule_for(profile: str | Profile) -> TrainingSchedule:
+    """The training schedule of a profile (see the deviations page for why it is short)."""
+    prof = check_profile(profile)
+    return TrainingSchedule(
+        epochs=prof.epochs,
+        window=int(round(prof.window_s * MODEL_HZ)),
+        windows_per_sequence=1,
+        num_layers=prof.num_layers,
+    )
+
+
+def load_demos(task: str, demos_dir: Path | None = None) -> list[tuple[pd.DataFrame, float, str]]:
+    """The successful demonstrations of a task: ``(table, commanded frequency, demo id)``."""
+    check_task(task)
+    root = (demos_dir or DATA_DIR / "demos") / task
+    index_path = root / "index.parquet"
+    if not index_path.exists():
+        raise FileNotFoundError(
+            f"{index_path} is missing; generate the demonstrations with "
+            f"`python -m vfilc.demos --task {task}` (or `make reproduce`)"
+        )
+    index = pd.read_parquet(index_path)
+    out = []
+    for row in index.itertuples():
+        if not bool(row.success):
+            continue
+        path = root / f"{row.demo_id}.parquet"
+        try:
+            table = pd.read_parquet(path)
+        except Exception as exc:  # pyarrow raises several kinds
+            raise FileNotFoundError(
+                f"{path} is missing or corrupt ({exc}); regenerate with "
+                f"`python -m vfilc.demos --task {task}`"
+            ) from exc
+        out.append((table, float(row.frequency), str(row.demo_id)))
+    return out
+
+
+def _demos_fingerprint(demos: Sequence[tuple[pd.DataFrame, float, str]]) -> str:
+    h = hashlib.sha256()
+    for table, f, demo_id in demos:
+        h.update(f"{demo_id}:{f!r}:".encode())
+        h.update(np.ascontiguousarray(demo_matrix(table)).tobytes())
+    return h.hexdigest()[:16]
+
+
+def _store(task: str, method: str, schedule: TrainingSchedule, fingerprint: str) -> Store:
+    from . import learning
+
+    config = {"task": task, "method": method, "schedule": asdict(schedule), "demos": fingerprint}
+    return Store.for_config(
+        DATA_DIR / "models",
+        f"{task}_{method}",
+        config,
+        modules=(model_mod, vfil_mod, learning),
+        regenerate=f"make reproduce (or delete data/models/{task}_{method})",
+    )
+
+
+def train_task_model(
+    task: str,
+    method: str,
+    profile: str | Profile = "full",
+    *,
+    demos_dir: Path | None = None,
+    progress: bool = True,
+) -> Path:
+    """Train (or reuse) the model of ``task`` for ``method``; returns its weights file."""
+    spec = check_task(task)
+    method = check_method(method)
+    schedule = schedule_for(profile)
+    demos = load_demos(spec.name, demos_dir)
+    store = _store(spec.name, method, schedule, _demos_fingerprint(demos))
+    weights = store.path / "model.pt"
+    if weights.exists():
+        return weights
+    ins, outs = build_dataset([(d, f) for d, f, _ in demos], spec.name, method)
+    shortest = min(len(a) for a in ins) - 1
+    window = min(schedule.window, shortest)
+    result = train(
+        ins,
+        outs,
+        epochs=schedule.epochs,
+        lr=schedule.lr,
+        batch_size=schedule.batch_size,
+        window=window,
+        windows_per_sequence=schedule.windows_per_sequence,
+        seed=schedule.seed,
+        num_layers=schedule.num_layers,
+        hidden=schedule.hidden,
+        checkpoint_path=store.path / "checkpoint.pt",
+        progress=progress,
+    )
+    store.save_table(
+        "losses",
+        pd.DataFrame({"epoch": np.arange(1, len(result.losses) + 1), "loss": result.losses}),
+    )
+    meta = {
+        "task": spec.name,
+        "method": method,
+        "f0": spec.f0,
+        "window": window,
+        "n_sequences": len(ins),
+        **{f"schedule_{k}": v for k, v in asdict(schedule).items()},
+    }
+    save_model(weights, result.net, result.in_norm, result.out_norm, meta)
+    return weights
+
+
+def load_task_model(path: Path) -> tuple[StepPredictor, dict]:
+    """The fast single-step predictor of a trained model, and its metadata."""
+    net, in_norm, out_norm, meta = load_model(path)
+    return StepPredictor(net, in_norm, out_norm), meta
