@@ -261,3 +261,30 @@ def test_trial_spec_refuses_bad_input():
         TrialSpec("wiping", "vfilc", "h10cm", 1.0, "huge", 0, 3, 2, "m", 0)
     with pytest.raises(ConfigError, match="f_cmd"):
         TrialSpec("wiping", "vfilc", "h10cm", -1.0, "basic", 0, 3, 2, "m", 0)
+
+
+def test_protocol_follows_the_paper_counts():
+    from vfilc.experiment import protocol_specs
+
+    models = {"vfilc": "a.pt", "non_vfil": "b.pt"}
+    wiping = protocol_specs("wiping", "full", models)
+    vf = [s for s in wiping if s.method == "vfilc"]
+    nv = [s for s in wiping if s.method == "non_vfil"]
+    # 2 frequencies x 2 heights x 5 trials x 4 gain sets, 10 iterations each: 800 iterations
+    assert len(vf) == 80 and sum(s.n_iterations for s in vf) == 800
+    assert {s.gain_set for s in vf} == {"basic", "large_kp", "large_ki", "large_kd"}
+    assert len(nv) == 20 and {s.model_path for s in nv} == {"b.pt"}
+    for task in ("mixing", "shaking"):
+        specs = protocol_specs(task, "full", models)
+        assert sum(s.method == "vfilc" for s in specs) == 20  # 2 x 2 x 5, basic gains
+        assert {s.gain_set for s in specs if s.method == "vfilc"} == {"basic"}
+    # the same trial meets the same seed under every gain set and method
+    seeds = {}
+    for s in wiping:
+        seeds.setdefault((s.f_cmd, s.condition, s.trial), set()).add(s.seed)
+    assert all(len(v) == 1 for v in seeds.values()) and len(seeds) == 20
+    assert len({next(iter(v)) for v in seeds.values()}) == 20
+    ci = protocol_specs("shaking", "ci", models)
+    assert len(ci) == 2 * 2 * 2 * 2 and {s.n_iterations for s in ci if s.method == "vfilc"} == {4}
+    with pytest.raises(ConfigError, match="non_vfil"):
+        protocol_specs("shaking", "ci", {"vfilc": "a.pt"})

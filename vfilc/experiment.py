@@ -28,13 +28,16 @@ import numpy as np
 
 from .config import (
     CONTROL_HZ,
+    DATA_DIR,
     EPISODE_S,
     LEARNED_JOINTS,
     MODEL_HZ,
     ConfigError,
+    Profile,
     check_frequency,
     check_gains,
     check_positive_int,
+    check_profile,
     check_seed,
     check_task,
 )
@@ -54,6 +57,8 @@ __all__ = [
     "TrialSpec",
     "run_trial",
     "ilc_violations",
+    "protocol_specs",
+    "run_protocol",
 ]
 
 #: The two ways a model is run: VFILC (VFIL in its first iteration) and the baseline.
@@ -428,3 +433,133 @@ def ilc_violations(table: Any, atol: float = 1e-9) -> list[str]:
                     f"f_ref {row.f_ref} != {want} from equation 1"
                 )
     return problems
+
+
+# --- the paper's protocol ---------------------------------------------------------
+
+
+def protocol_specs(
+    task: str,
+    profile: str | Profile,
+    model_paths: dict[str, str],
+    *,
+    seed: int = 0,
+    trajectory_dir: str | None = None,
+) -> list[TrialSpec]:
+    """Every trial of the paper's protocol for ``task`` (counts from the profile).
+
+    VFILC: each command frequency x condition x gain set x trial, ``n_iterations``
+    each; non-VFIL: each command x condition x trial, one iteration.  Trial
+    seeds differ by trial only, so the same trial number meets the same
+    initial-state noise under every gain set and method.
+    """
+    spec = check_task(task)
+    prof = check_profile(profile)
+    seed = check_seed(seed)
+    for method in METHODS:
+        if method not in model_paths:
+            raise ConfigError(f"model_paths lacks the {method!r} model of {task}")
+    out = []
+    for f_cmd in spec.trial_freqs:
+        for condition in spec.conditions:
+            for trial in range(prof.n_trials):
+                tseed = int(
+                    np.random.SeedSequence(
+                        [seed, int(round(f_cmd * 1000)), spec.conditions.index(condition), trial]
+                    ).generate_state(1)[0]
+                )
+                for gain_set in spec.gain_sets:
+                    out.append(
+                        TrialSpec(
+                            spec.name,
+                            "vfilc",
+                            condition,
+                            f_cmd,
+                            gain_set,
+                            trial,
+                            prof.n_iterations,
+                            prof.max_retries,
+                            model_paths["vfilc"],
+                            tseed,
+                            trajectory_dir,
+                        )
+                    )
+                out.append(
+                    TrialSpec(
+                        spec.name,
+                        "non_vfil",
+                        condition,
+                        f_cmd,
+                        "basic",
+                        trial,
+                        1,
+                        prof.max_retries,
+                        model_paths["non_vfil"],
+                        tseed,
+                        trajectory_dir,
+                    )
+                )
+    return out
+
+
+def run_protocol(
+    task: str,
+    profile: str | Profile,
+    model_paths: dict[str, str],
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    seed: int = 0,
+    out_dir: Path | None = None,
+    progress: bool = True,
+) -> Any:
+    """Run (or resume) the whole protocol of ``task``; returns the tidy results table.
+
+    Trials go through :func:`vfilc.parallel.run_sweep` on local worker
+    processes or a Dask cluster (``address``); each finished trial is stored at
+    once, keyed by its spec, the model files and the code, so an interrupted
+    run resumes without losing a trial.  The table is written to
+    ``data/results/<task>.parquet`` and ``.csv``.
+    """
+    import pandas as pd
+
+    from . import control, experiment, frequency, ilc, robot
+    from .cache import Store
+    from .parallel import make_executor, run_sweep
+
+    spec = check_task(task)
+    prof = check_profile(profile)
+    root = out_dir if out_dir is not None else DATA_DIR / "results"
+    traj_dir = root / "trajectories" / spec.name
+    specs = protocol_specs(spec.name, prof, model_paths, seed=seed, trajectory_dir=str(traj_dir))
+    models = {m: _file_digest(Path(p)) for m, p in sorted(model_paths.items())}
+    code: list[Any] = [experiment, ilc, frequency, control, robot]
+    try:
+        from . import tasks as tasks_mod
+
+        code.append(tasks_mod)
+    except ImportError:  # pragma: no cover - the tasks come with their own issue
+        pass
+    store = Store.for_config(
+        root / "trials",
+        spec.name,
+        {"task": spec.name, "profile": prof, "models": models, "seed": seed},
+        modules=code,
+        regenerate=f"make reproduce (or delete {root / 'trials' / spec.name})",
+    )
+    with make_executor(workers, address) as ex:
+        tables = run_sweep(run_trial, specs, executor=ex, store=store, progress=progress)
+    table = pd.concat(tables, ignore_index=True)
+    _atomic_parquet(table, root / f"{spec.name}.parquet")
+    tmp = root / f".{spec.name}.csv.tmp"
+    table.to_csv(tmp, index=False)
+    os.replace(tmp, root / f"{spec.name}.csv")
+    return table
+
+
+def _file_digest(path: Path) -> str:
+    import hashlib
+
+    if not path.is_file():
+        raise ConfigError(f"model file {path} does not exist; train it with `make reproduce`")
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
