@@ -38,7 +38,7 @@ def write_demos(root, task, freqs):
         rows.append(
             {
                 "demo_id": demo_id,
-                "frequency": f,
+                "frequency_hz": f,
                 "condition": "c",
                 "seed": i,
                 "measured_frequency": f,

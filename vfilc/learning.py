@@ -161,7 +161,7 @@ def load_demos(task: str, demos_dir: Path | None = None) -> list[tuple[pd.DataFr
                 f"{path} is missing or corrupt ({exc}); regenerate with "
                 f"`python -m vfilc.demos --task {task}`"
             ) from exc
-        out.append((table, float(row.frequency), str(row.demo_id)))
+        out.append((table, float(row.frequency_hz), str(row.demo_id)))
     return out
 
 
