@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import torch
 
 from . import model as model_mod
 from . import vfil as vfil_mod
@@ -47,6 +48,8 @@ __all__ = [
     "load_demos",
     "train_task_model",
     "load_task_model",
+    "train_job",
+    "train_all",
 ]
 
 #: Positions of the angular velocities within :data:`vfilc.model.OUTPUT_NAMES`.
@@ -206,20 +209,25 @@ def train_task_model(
     ins, outs = build_dataset([(d, f) for d, f, _ in demos], spec.name, method)
     shortest = min(len(a) for a in ins) - 1
     window = min(schedule.window, shortest)
-    result = train(
-        ins,
-        outs,
-        epochs=schedule.epochs,
-        lr=schedule.lr,
-        batch_size=schedule.batch_size,
-        window=window,
-        windows_per_sequence=schedule.windows_per_sequence,
-        seed=schedule.seed,
-        num_layers=schedule.num_layers,
-        hidden=schedule.hidden,
-        checkpoint_path=store.path / "checkpoint.pt",
-        progress=progress,
-    )
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # bit-for-bit the same weights wherever it runs
+    try:
+        result = train(
+            ins,
+            outs,
+            epochs=schedule.epochs,
+            lr=schedule.lr,
+            batch_size=schedule.batch_size,
+            window=window,
+            windows_per_sequence=schedule.windows_per_sequence,
+            seed=schedule.seed,
+            num_layers=schedule.num_layers,
+            hidden=schedule.hidden,
+            checkpoint_path=store.path / "checkpoint.pt",
+            progress=progress,
+        )
+    finally:
+        torch.set_num_threads(threads)
     store.save_table(
         "losses",
         pd.DataFrame({"epoch": np.arange(1, len(result.losses) + 1), "loss": result.losses}),
@@ -240,3 +248,31 @@ def load_task_model(path: Path) -> tuple[StepPredictor, dict]:
     """The fast single-step predictor of a trained model, and its metadata."""
     net, in_norm, out_norm, meta = load_model(path)
     return StepPredictor(net, in_norm, out_norm), meta
+
+
+def train_job(job: tuple[str, str, str]) -> str:
+    """``(task, method, profile)`` -> weights path; a module-level function for worker pools."""
+    task, method, profile = job
+    return str(train_task_model(task, method, profile, progress=False))
+
+
+def train_all(
+    profile: str | Profile,
+    tasks: Sequence[str] = ("wiping", "mixing", "shaking"),
+    *,
+    workers: int = 1,
+    address: str | None = None,
+) -> dict[tuple[str, str], Path]:
+    """Train (or reuse) the VFIL and non-VFIL model of every task, side by side.
+
+    The trainings are independent, so they run as one sweep on ``workers``
+    local processes (one BLAS thread each) or a Dask cluster at ``address``.
+    """
+    from .experiment import METHODS
+    from .parallel import make_executor, run_sweep
+
+    prof = check_profile(profile)
+    jobs = [(check_task(t).name, m, prof.name) for t in tasks for m in METHODS]
+    with make_executor(workers, address) as ex:
+        paths = run_sweep(train_job, jobs, executor=ex, progress=True)
+    return {(t, m): Path(p) for (t, m, _), p in zip(jobs, paths, strict=True)}
