@@ -1,6 +1,8 @@
 # vfilc-book: the whole companion from nothing.
 #   make reproduce            every chapter through papermill, then the book
 #   make reproduce PROFILE=ci the same code on fewer trials, iterations, epochs
+#   make reproduce WORKERS=2  worker processes for the sweeps (default 2)
+#   make reproduce ADDRESS=tcp://host:8786  run the sweeps on a Dask cluster
 #   make test                 lint, format check and the test suite
 #   make book                 rebuild the book from the executed chapters
 #   make lab                  JupyterLab on the source notebooks
@@ -9,6 +11,8 @@
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 PROFILE ?= full
+WORKERS ?= 2
+ADDRESS ?=
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -30,10 +34,10 @@ $(STAMP): requirements.txt pyproject.toml
 	@touch $@
 
 reproduce: $(STAMP)
-	$(BIN)/python -m vfilc.reproduce all --profile "$(PROFILE)"
+	$(BIN)/python -m vfilc.reproduce all --profile "$(PROFILE)" --workers "$(WORKERS)" --address "$(ADDRESS)"
 
 chapters: $(STAMP)
-	$(BIN)/python -m vfilc.reproduce notebook notebooks/[0-9][0-9]_*.ipynb --profile "$(PROFILE)"
+	$(BIN)/python -m vfilc.reproduce notebook notebooks/[0-9][0-9]_*.ipynb --profile "$(PROFILE)" --workers "$(WORKERS)" --address "$(ADDRESS)"
 
 book: $(STAMP)
 	$(BIN)/python -m vfilc.reproduce book

@@ -21,6 +21,7 @@ __all__ = [
     "plot_frequency_per_iteration",
     "plot_abs_error_per_iteration",
     "figure_grid",
+    "plot_baseline",
 ]
 
 #: one colour per group (gain set or method), stable across chapters
@@ -122,3 +123,21 @@ def figure_grid(nrows: int, ncols: int, *, width: float = 11.0, row_height: floa
         nrows, ncols, figsize=(width, row_height * nrows), squeeze=False, constrained_layout=True
     )
     return fig, np.asarray(axes)
+
+
+def plot_baseline(
+    ax: Axes, df: pd.DataFrame, value: str = "f_res", *, label: str = "non-VFIL"
+) -> Axes:
+    """A one-iteration baseline (non-VFIL) as a grey band across the iteration axis.
+
+    The band is the mean +- std over its successful trials; nothing is drawn
+    if none succeeded.
+    """
+    ok = df[df["success"]]
+    if ok.empty:
+        return ax
+    v = (ok["f_cmd"] - ok["f_res"]).abs() if value == "abs_error" else ok["f_res"]
+    mean, std = float(v.mean()), float(v.std(ddof=0))
+    ax.axhline(mean, color=COLORS["non_vfil"], ls=":", lw=1.5, label=label)
+    ax.axhspan(mean - std, mean + std, color=COLORS["non_vfil"], alpha=0.15, lw=0)
+    return ax

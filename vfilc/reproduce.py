@@ -23,7 +23,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from .config import DATA_DIR, ROOT, ConfigError, check_profile
+from .config import DATA_DIR, ROOT, ConfigError, check_positive_int, check_profile
 
 __all__ = ["source_notebooks", "run_notebook", "build_book", "main"]
 
@@ -50,8 +50,19 @@ def _record_time(stage: str, profile: str, seconds: float, ok: bool) -> None:
         w.writerow([stage, profile, f"{seconds:.1f}", int(ok), now])
 
 
-def run_notebook(source: Path, profile: str, *, out_dir: Path = CHAPTERS) -> Path:
-    """Execute one source notebook with ``profile`` into ``out_dir``; return the chapter."""
+def run_notebook(
+    source: Path,
+    profile: str,
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    out_dir: Path = CHAPTERS,
+) -> Path:
+    """Execute one source notebook with ``profile`` into ``out_dir``; return the chapter.
+
+    ``workers`` and ``address`` (a Dask scheduler) are passed on to the
+    chapters that run sweeps.
+    """
     import papermill as pm
     from papermill.exceptions import PapermillExecutionError
 
@@ -68,7 +79,7 @@ def run_notebook(source: Path, profile: str, *, out_dir: Path = CHAPTERS) -> Pat
         pm.execute_notebook(
             str(source),
             str(partial),
-            parameters={"profile": prof.name},
+            parameters={"profile": prof.name, "workers": workers, "address": address},
             kernel_name=KERNEL,
             cwd=str(ROOT),
             progress_bar=sys.stderr.isatty() or bool(os.environ.get("CI")),
@@ -132,25 +143,38 @@ def build_book(*, strict: bool = True) -> Path:
     return index
 
 
+def _check_workers(value: str) -> int:
+    try:
+        return check_positive_int(int(value), "WORKERS")
+    except ValueError:
+        raise ConfigError(f"WORKERS must be an integer >= 1, got {value!r}") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m vfilc.reproduce", description=__doc__)
     sub = parser.add_subparsers(dest="cmd", required=True)
     p_all = sub.add_parser("all", help="execute every chapter, then build the book")
     p_all.add_argument("--profile", default="full")
+    p_all.add_argument("--workers", default="1")
+    p_all.add_argument("--address", default="")
     p_nb = sub.add_parser("notebook", help="execute the named source notebooks")
     p_nb.add_argument("notebooks", nargs="+", type=Path)
     p_nb.add_argument("--profile", default="full")
+    p_nb.add_argument("--workers", default="1")
+    p_nb.add_argument("--address", default="")
     sub.add_parser("book", help="build the book from the executed chapters")
     args = parser.parse_args(argv)
     try:
         if args.cmd in ("all", "notebook"):
             check_profile(args.profile, "PROFILE")  # refuse before any work starts
+            workers = _check_workers(args.workers)
+            address = args.address or None
             todo = source_notebooks() if args.cmd == "all" else args.notebooks
             for nb in todo:
                 if not Path(nb).is_file():
                     raise ConfigError(f"notebook {nb} does not exist")
             for nb in todo:
-                run_notebook(nb, args.profile)
+                run_notebook(nb, args.profile, workers=workers, address=address)
         if args.cmd in ("all", "book"):
             build_book()
     except ConfigError as err:
