@@ -31,3 +31,7 @@ sphinx:
     bibtex_reference_style: author_year
     nitpicky: true
     html_show_copyright: false
+    html_static_path: ["_static"]
+    # MathJax is served from the book itself (copied in by vfilc.reproduce), so
+    # the formulas render offline too.
+    mathjax_path: mathjax/tex-mml-chtml.js

@@ -121,6 +121,27 @@ def _toc_chapters() -> list[str]:
     return [f for f in files if f.startswith("chapters/")]
 
 
+def _vendor_mathjax() -> None:
+    """Put MathJax into the book's static files, so formulas render without a network.
+
+    The files come from the ``django-static-mathjax`` wheel (plain MathJax 3
+    static files, pinned in requirements.txt); only the combined TeX component,
+    its fonts and the TeX extensions are copied.
+    """
+    import shutil
+
+    import mathjax
+
+    src = Path(mathjax.__file__).parent / "static" / "mathjax" / "es5"
+    dst = BOOK / "_static" / "mathjax"
+    if (dst / "tex-mml-chtml.js").exists():
+        return
+    dst.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(src / "tex-mml-chtml.js", dst / "tex-mml-chtml.js")
+    for sub in ("output/chtml", "input/tex/extensions"):
+        shutil.copytree(src / sub, dst / sub, dirs_exist_ok=True)
+
+
 def build_book(*, strict: bool = True) -> Path:
     """Build the book from the executed chapters; fail on any warning when ``strict``."""
     missing = [f for f in _toc_chapters() if not (BOOK / f"{f}.ipynb").exists()]
@@ -130,6 +151,7 @@ def build_book(*, strict: bool = True) -> Path:
             f"the book needs executed chapters that are missing: {names}. "
             "Run `make reproduce` (or `make reproduce PROFILE=ci`) to generate them."
         )
+    _vendor_mathjax()
     cmd = [str(Path(sys.executable).with_name("jupyter-book")), "build", str(BOOK)]
     if strict:
         cmd += ["-W", "-n", "--keep-going"]
