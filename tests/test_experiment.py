@@ -155,10 +155,11 @@ class ArmOnlyEnv:
         for arm in (self.scene.leader, self.scene.follower):
             set_posture(self.scene.model, self.scene.data, arm)
 
-    def check_failure(self, t, theta):
+    def check_failure(self, t, theta, monitor):
         return ""
 
     def final_failure(self, t, trace, monitor):
+        assert trace.shape[1] == 7 and len(t) == len(trace)
         return "speed_limit" if monitor.speed_limit else ""
 
     def metrics(self):

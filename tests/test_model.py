@@ -381,5 +381,8 @@ def test_windows_per_sequence_sets_the_epoch_size():
     assert sum(len(b) for b in full) == 10 + 30
     assert sum(len(b) for b in one) == 2
     assert sorted(k for b in one for k, _, _ in b) == [0, 1]
+    anchored = _epoch_batches([100, 300], 10, 4, 0, 3, per_sequence=2, anchored=True)
+    starts = sorted((k, s) for b in anchored for k, s, _ in b)
+    assert (0, 0) in starts and (1, 0) in starts and len(starts) == 4
     with pytest.raises(ConfigError, match="windows_per_sequence"):
         train([np.zeros((20, 22))], [np.zeros((20, 42))], epochs=1, windows_per_sequence=2)

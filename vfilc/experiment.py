@@ -236,9 +236,11 @@ def run_iteration(
     The scene is reset to the task's initial state (seeded noise), the model
     replaces the leader at its own clock (:class:`ModelLeader`), and the
     follower runs the four-channel follower law at 500 Hz.  The task's
-    per-tick check can end the iteration early (grasp lost, instability);
-    at the end the task's criteria decide success, and the real frequency
-    is measured on the task's joint.
+    per-tick check (``env.check_failure(t, angles, monitor)``) can end the
+    iteration early (grasp lost, speed limit, instability); at the end the
+    task's criteria decide success (``env.final_failure(times, angles,
+    monitor)``), and the real frequency is measured on the task's joint from
+    the start of the task's work (``env.work_start``) on.
     """
     method = check_method(method)
     spec = env.spec
@@ -259,20 +261,22 @@ def run_iteration(
             traj[n, 1:8] = fo.theta
             traj[n, 8:15] = fo.omega
             traj[n, 15:22] = fo.tau_res
-            failure = env.check_failure(d.time, fo.theta)
-            if failure:
-                break
             mujoco.mj_step(m, d)
             if not np.isfinite(d.qpos).all() or not np.isfinite(d.qvel).all():
-                failure = "unstable_simulation"
+                failure = "unstable"
+                break
+            failure = env.check_failure(d.time, fo.theta, ctrl.monitor)
+            if failure:
                 break
     traj = traj[: n + 1]
-    j = LEARNED_JOINTS.index(spec.measure_joint)
+    angles = traj[:, 1:8]
     if not failure:
-        failure = env.final_failure(d.time, traj[:, 1 + j], ctrl.monitor)
+        failure = env.final_failure(traj[:, 0], angles, ctrl.monitor)
     f_res = math.nan
     if not failure:
-        meas = measure_frequency(traj[:, 1 + j])
+        t0 = getattr(env, "work_start", None) or 0.0
+        j = LEARNED_JOINTS.index(spec.measure_joint)
+        meas = measure_frequency(angles[traj[:, 0] >= t0, j])
         if meas.measurable:
             f_res = meas.f
         else:

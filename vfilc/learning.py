@@ -124,6 +124,7 @@ class TrainingSchedule:
     window: int  #: model steps per training window
     windows_per_sequence: int
     num_layers: int
+    anchored: bool = True  #: one window per sequence starts at the beginning of the task
     hidden: int = model_mod.DEFAULT_HIDDEN
     lr: float = 1e-4
     batch_size: int = 20
@@ -136,7 +137,7 @@ def schedule_for(profile: str | Profile) -> TrainingSchedule:
     return TrainingSchedule(
         epochs=prof.epochs,
         window=int(round(prof.window_s * MODEL_HZ)),
-        windows_per_sequence=1,
+        windows_per_sequence=2,
         num_layers=prof.num_layers,
     )
 
@@ -220,6 +221,7 @@ def train_task_model(
             batch_size=schedule.batch_size,
             window=window,
             windows_per_sequence=schedule.windows_per_sequence,
+            anchored=schedule.anchored,
             seed=schedule.seed,
             num_layers=schedule.num_layers,
             hidden=schedule.hidden,

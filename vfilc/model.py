@@ -415,6 +415,7 @@ def _epoch_batches(
     seed: int,
     epoch: int,
     per_sequence: int | None = None,
+    anchored: bool = False,
 ) -> list[list[tuple[int, int, int]]]:
     """The ``(sequence, start, length)`` samples of one epoch, shuffled and batched.
 
@@ -429,7 +430,10 @@ def _epoch_batches(
         else:
             # default: ceil, so that an epoch sees about as many steps as the data holds
             count = per_sequence if per_sequence is not None else -(-n // window)
-            for s in rng.integers(0, n - window + 1, size=count):
+            starts = rng.integers(0, n - window + 1, size=count)
+            if anchored:
+                starts[0] = 0  # every epoch sees each episode's beginning once
+            for s in starts:
                 samples.append((k, int(s), window))
     order = rng.permutation(len(samples))
     shuffled = [samples[i] for i in order]
@@ -464,6 +468,7 @@ def train(
     batch_size: int = 20,
     window: int | None = None,
     windows_per_sequence: int | None = None,
+    anchored: bool = False,
     seed: int = 0,
     num_layers: int = DEFAULT_NUM_LAYERS,
     hidden: int = DEFAULT_HIDDEN,
@@ -482,8 +487,10 @@ def train(
 
     ``window`` (model steps): if set, every epoch cuts ``ceil((T_k - 1) / window)`` random
     windows of that length from each episode (each starting from a zero LSTM state), or
-    ``windows_per_sequence`` of them if that is given; otherwise each episode is used whole
-    (unequal lengths are padded and masked).
+    ``windows_per_sequence`` of them if that is given; with ``anchored`` the first window of
+    every episode starts at its first step, so that the model learns to begin a task from
+    rest with a fresh state, as it must in an autonomous run.  Without ``window`` each
+    episode is used whole (unequal lengths are padded and masked).
 
     Reproducibility: weights are initialised under ``torch.manual_seed(seed)`` (the caller's
     global torch RNG is left untouched) and the windows and order of epoch ``e`` come from
@@ -532,6 +539,8 @@ def train(
         raise ConfigError(f"progress must be True or False, got {progress!r}")
     if not isinstance(resume, bool):
         raise ConfigError(f"resume must be True or False, got {resume!r}")
+    if not isinstance(anchored, bool):
+        raise ConfigError(f"anchored must be True or False, got {anchored!r}")
 
     in_norm = Normalizer().fit(np.concatenate(xs_raw))
     out_norm = Normalizer().fit(np.concatenate(ys_raw))
@@ -549,6 +558,7 @@ def train(
         "batch_size": batch_size,
         "window": window,
         "windows_per_sequence": windows_per_sequence,
+        "anchored": bool(anchored),
         "seed": seed,
         "data": _fingerprint(xs_raw, ys_raw),
     }
