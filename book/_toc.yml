@@ -7,6 +7,7 @@ parts:
   - caption: The robot
     chapters:
       - file: chapters/02_robot_control
+      - file: chapters/03_demonstrations
   - caption: About this companion
     chapters:
       - file: deviations

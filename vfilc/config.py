@@ -285,3 +285,39 @@ OBSERVER_CUTOFF: tuple[float, ...] = (15.0, 15.0, 20.0, 20.0, 20.0, 20.0, 20.0)
 VELOCITY_CUTOFF: float = 50.0
 #: Home posture of the learned joints (rad): the hand above the table in front of the base.
 HOME_POSTURE: tuple[float, ...] = (0.0, -0.3, -1.5, 0.0, -1.0, 0.0, 0.3)
+
+
+# --- tasks (issue 4) ---
+# The three scenes of *Setup of the Wiping/Mixing/Shaking Task*.  Lengths in m, in the
+# follower's base frame; masses in g.  What the scenes simplify: book/deviations.md.
+
+#: Top of the fixed wiping surface for each wiping condition (m).
+WIPING_SURFACE_TOP: dict[str, float] = {"h10cm": 0.10, "h15cm": 0.15}
+#: Coulomb friction between eraser and surface (rubber on a laminate).
+ERASER_FRICTION: float = 0.7
+#: Band the mean eraser-surface normal force of every wiping demonstration stays in (N).
+PRESS_FORCE_BAND_N: tuple[float, float] = (2.0, 15.0)
+#: Salt: 48 grains of 0.625 g (30 g); sugar: 32 larger grains of 1.5625 g (50 g).  Dyadic masses
+#: make spilled + remaining sum to the initial mass exactly in floating point.
+SALT_GRAINS: int = 48
+SALT_GRAIN_G: float = 0.625
+SUGAR_GRAINS: int = 32
+SUGAR_GRAIN_G: float = 1.5625
+#: Water in the plugged test tube for each shaking condition (mL = g).
+WATER_ML: dict[str, float] = {"water10ml": 10.0, "water25ml": 25.0}
+#: Both finger pads must press the object with at least this normal force to hold it (N).
+GRASP_MIN_FORCE_N: float = 0.5
+#: The grasp lock lets go (the object slips) above this load on it (N).
+GRASP_SLIP_N: float = 30.0
+#: Sensed gripper angle below which the fingers have closed on nothing (rad).
+GRIP_CLOSED_RAD: float = 0.05
+#: Tolerance of every demonstration's measured frequency: |f_res − f| <= this · f.
+DEMO_FREQ_RTOL: float = 0.05
+#: Shaking demonstrations are cut at 100 s, as the paper's training data.
+MAX_SHAKING_DEMO_S: float = 100.0
+#: The operator squeezes the gripper with this many times the impedance of the other joints
+#: (the gripper's Coulomb friction, 0.8 N·m on each arm, would stall a softer squeeze).
+OPERATOR_GRIP_SCALE: float = 2.5
+#: A round trip, mixing or shaking counts only if the measuring joint swings by at least this
+#: much (5-95 % range, rad); encoder dither of a motionless arm has peaks too.
+MIN_MOTION_RAD: float = 0.05

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,11 +36,14 @@ __all__ = [
     "ArmIndex",
     "ArmScene",
     "BilateralScene",
+    "FollowerScene",
+    "SpecEdit",
     "ContactBox",
     "quantize",
     "load_arm_model",
     "load_arm_scene",
     "load_bilateral_scene",
+    "load_follower_scene",
     "set_posture",
     "true_angles",
     "true_velocities",
@@ -115,6 +119,25 @@ class BilateralScene:
     leader: ArmIndex
     follower: ArmIndex
     contact_geom: int | None  #: id of the follower's contact surface, if one was added
+
+
+@dataclass
+class FollowerScene:
+    """The follower alone (autonomous runs), at the same place as in :class:`BilateralScene`.
+
+    ``leader`` is always None; the follower keeps its prefix ``follower_`` and its world
+    position, so task objects placed for a bilateral scene sit in the same spot here.
+    """
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    follower: ArmIndex
+    contact_geom: int | None
+    leader: None = None
+
+
+#: A function that adds to a scene's MjSpec before it is compiled (task objects, options).
+SpecEdit = Callable[[mujoco.MjSpec], None]
 
 
 @dataclass(frozen=True)
@@ -212,7 +235,11 @@ def load_arm_scene(posture: tuple[float, ...] | list[float] = HOME_POSTURE) -> A
     return ArmScene(model, data, arm)
 
 
-def _bilateral_spec(spacing: float, contact_box: ContactBox | None) -> mujoco.MjSpec:
+def _bilateral_spec(
+    spacing: float,
+    contact_box: ContactBox | None,
+    sides: tuple[str, ...] = ("leader_", "follower_"),
+) -> mujoco.MjSpec:
     arm = mujoco.MjSpec.from_file(str(ARM_XML))
     world = mujoco.MjSpec.from_file(str(SCENE_XML))
     # scene.xml includes one arm: drop it and attach two prefixed copies instead.
@@ -229,6 +256,8 @@ def _bilateral_spec(spacing: float, contact_box: ContactBox | None) -> mujoco.Mj
     world.stat.center = [0.15, 0.0, 0.25]
     world.stat.extent = 0.9
     for prefix, y in (("leader_", -spacing / 2), ("follower_", spacing / 2)):
+        if prefix not in sides:
+            continue
         frame = world.worldbody.add_frame(pos=[0.0, y, 0.0])
         world.attach(arm.copy(), prefix=prefix, frame=frame)
     if contact_box is not None:
@@ -246,24 +275,40 @@ def _bilateral_spec(spacing: float, contact_box: ContactBox | None) -> mujoco.Mj
     return world
 
 
+def _check_spacing(spacing: object) -> float:
+    if not (isinstance(spacing, int | float) and math.isfinite(spacing) and spacing > 0.3):
+        raise ConfigError(f"spacing must be a distance > 0.3 m between the bases, got {spacing!r}")
+    return float(spacing)
+
+
+def _compile(
+    spacing: float, contact_box: ContactBox | None, sides: tuple[str, ...], edit: SpecEdit | None
+) -> mujoco.MjModel:
+    with warnings.catch_warnings():
+        # MjSpec warns that the arm's <option> differs from scene.xml's: scene.xml's is kept
+        warnings.simplefilter("ignore", UserWarning)
+        spec = _bilateral_spec(spacing, contact_box, sides)
+        if edit is not None:
+            edit(spec)
+        return spec.compile()
+
+
 def load_bilateral_scene(
     spacing: float = 0.6,
     contact_box: ContactBox | None = None,
     posture: tuple[float, ...] | list[float] = HOME_POSTURE,
+    edit: SpecEdit | None = None,
 ) -> BilateralScene:
     """Leader (y = −spacing/2) and follower (y = +spacing/2) on one floor.
 
     ``contact_box`` adds a fixed box in the follower's path (in the follower's
     base frame); the arms never collide with each other (``contype=1,
-    conaffinity=0`` on every link), only with the floor and the box.
+    conaffinity=0`` on every link), only with the floor and the box.  ``edit``
+    may add task objects to the MjSpec before it is compiled (the follower's
+    bodies are named ``follower_<name>``, its base stands at y = +spacing/2).
     """
-    if not (isinstance(spacing, int | float) and math.isfinite(spacing) and spacing > 0.3):
-        raise ConfigError(f"spacing must be a distance > 0.3 m between the bases, got {spacing!r}")
-    with warnings.catch_warnings():
-        # MjSpec warns that the arm's <option> differs from scene.xml's: scene.xml's is kept
-        warnings.simplefilter("ignore", UserWarning)
-        spec = _bilateral_spec(float(spacing), contact_box)
-        model = spec.compile()
+    spacing = _check_spacing(spacing)
+    model = _compile(spacing, contact_box, ("leader_", "follower_"), edit)
     data = mujoco.MjData(model)
     leader = _arm_index(model, "leader_")
     follower = _arm_index(model, "follower_")
@@ -275,6 +320,28 @@ def load_bilateral_scene(
     if contact_box is not None:
         gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "follower_contact_box")
     return BilateralScene(model, data, leader, follower, gid)
+
+
+def load_follower_scene(
+    spacing: float = 0.6,
+    contact_box: ContactBox | None = None,
+    posture: tuple[float, ...] | list[float] = HOME_POSTURE,
+    edit: SpecEdit | None = None,
+) -> FollowerScene:
+    """The follower of :func:`load_bilateral_scene` alone, for autonomous runs (cheaper).
+
+    Same arguments; the follower stands at y = +spacing/2 as in the bilateral scene.
+    """
+    spacing = _check_spacing(spacing)
+    model = _compile(spacing, contact_box, ("follower_",), edit)
+    data = mujoco.MjData(model)
+    follower = _arm_index(model, "follower_")
+    _check_limits(follower)
+    set_posture(model, data, follower, posture)
+    gid = None
+    if contact_box is not None:
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "follower_contact_box")
+    return FollowerScene(model, data, follower, gid)
 
 
 # --- true state: for validation and figures only, never read by the controller ---

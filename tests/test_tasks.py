@@ -1,0 +1,280 @@
+"""The wiping, mixing and shaking scenes, their operator and failure criteria (issue 4).
+
+Tolerances and what is asserted:
+
+kinematics
+  :func:`planar_ik` followed by MuJoCo's forward kinematics puts the TCP within 1 mm and the
+  hand axis within 1e-6 of the asked pose.
+demonstrations (one seeded demonstration per condition × metronome frequency of the
+protocol, long enough for three peaks after the amplitude ramp)
+  f_res of the measuring joint (J2 wiping, J4 mixing, J7 shaking; ``measure_frequency``)
+  over the periodic phase within ``DEMO_FREQ_RTOL`` = 5 % of the command; no failure; no
+  speed-limit event.
+  Wiping: the mean eraser-surface normal force of the wipe phase lies in
+  ``PRESS_FORCE_BAND_N`` = [2, 15] N at both heights, and the eraser is held throughout it.
+  Shaking: the tube is held (``grasped`` = 1) at every tick of the shake phase and is out of
+  the rack (lifted more than the rack's 4 cm).
+  Mixing: spilled + remaining equals the initial 30 g at every tick, exactly (``==``).
+failure criteria
+  operator frozen after the grasp (amplitude 0): wiping ``no_round_trip_15s``, mixing
+  ``no_mixing_15s``, shaking ``no_shaking_15s``; wiping at 2.0 Hz: ``speed_limit`` (from the
+  controller's ``LimitMonitor``); the tube moved 5 cm from where the operator grasps:
+  ``grasp_failure`` per tick and at the end; non-finite angles: ``unstable``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from vfilc import demos, robot, tasks
+from vfilc.config import (
+    DEMO_FREQ_RTOL,
+    EPISODE_S,
+    HOME_POSTURE,
+    LEARNED_JOINTS,
+    PRESS_FORCE_BAND_N,
+    TASKS,
+    ConfigError,
+)
+from vfilc.control import AutonomousController, LimitMonitor
+
+SETTINGS = [
+    (task, cond, f)
+    for task, spec in TASKS.items()
+    for cond in spec.demo_conditions
+    for f in spec.demo_freqs
+]
+
+
+def _duration(f: float) -> float:
+    """Prelude (< 6 s), 1 s ramp, then three peaks' worth of periods."""
+    return 6.0 + 1.0 + 3.2 / f
+
+
+@pytest.fixture(scope="module")
+def setting_runs() -> dict[tuple[str, str, float], demos.DemoRun]:
+    out = {}
+    for k, (task, cond, f) in enumerate(SETTINGS):
+        out[(task, cond, f)] = demos.run_demo(task, cond, f, seed=k % 3, duration_s=_duration(f))
+    return out
+
+
+# --- construction and validation ------------------------------------------------------------
+
+
+def test_bad_arguments_are_refused_naming_the_parameter() -> None:
+    with pytest.raises(ConfigError, match="task.*cooking"):
+        tasks.make_task("cooking", "h10cm")
+    with pytest.raises(ConfigError, match="condition.*h20cm.*h10cm"):
+        tasks.make_task("wiping", "h20cm")
+    with pytest.raises(ConfigError, match="condition.*water10ml"):
+        tasks.make_task("mixing", "water10ml")  # a condition of another task
+    with pytest.raises(ConfigError, match="mode.*teleop.*demo"):
+        tasks.make_task("wiping", "h10cm", mode="teleop")
+    with pytest.raises(ConfigError, match="seed"):
+        tasks.make_task("wiping", "h10cm", seed=-1)
+    env = tasks.make_task("shaking", "water10ml", mode="autonomous")
+    with pytest.raises(ConfigError, match="frequency"):
+        env.operator_trajectory(0.0)
+    with pytest.raises(ConfigError, match="amplitude"):
+        env.operator_trajectory(1.0, amplitude=-1.0)
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_every_condition_builds_in_both_modes(task: str) -> None:
+    for cond in TASKS[task].conditions:
+        demo = tasks.make_task(task, cond, mode="demo")
+        auto = tasks.make_task(task, cond, mode="autonomous")
+        assert demo.scene.leader is not None and auto.scene.leader is None
+        assert demo.task == task and demo.condition == cond and demo.spec is TASKS[task]
+        # the follower and its objects stand at the same place in both modes
+        for env in (demo, auto):
+            assert np.allclose(
+                robot.true_angles(env.data, env.scene.follower), HOME_POSTURE, atol=1e-12
+            )
+        names = [
+            mujoco.mj_id2name(auto.model, mujoco.mjtObj.mjOBJ_BODY, b)
+            for b in range(1, auto.model.nbody)
+        ]
+        for name in names:
+            assert np.allclose(
+                auto.data.xpos[auto.model.body(name).id], demo.data.xpos[demo.model.body(name).id]
+            )
+        assert set(demo.metrics()) == set(tasks.METRICS[task])
+
+
+def test_reset_draws_seeded_initial_state_noise() -> None:
+    env = tasks.make_task("mixing", "salt", mode="autonomous", seed=3)
+    a = env.data.qpos.copy()
+    env.reset(3)
+    assert np.array_equal(env.data.qpos, a)
+    env.reset(4)
+    assert not np.allclose(env.data.qpos, a)
+
+
+def test_planar_ik_matches_mujoco_kinematics() -> None:
+    sc = robot.load_follower_scene(spacing=tasks.SPACING)
+    hand = sc.model.body("follower_link7").id
+    for pose in [
+        (0.36, 0.0, 0.09, math.pi, 0.0, 0.3),
+        (0.40, 0.0, 0.125, math.pi / 2, math.pi / 2, 0.1),
+        (0.33, 0.03, 0.11, math.pi, 0.4, 0.2),
+    ]:
+        q = tasks.planar_ik(pose)
+        robot.set_posture(sc.model, sc.data, sc.follower, q)
+        tcp = robot.tcp_position(sc.data, sc.follower) - [0.0, tasks.SPACING / 2, 0.0]
+        assert np.allclose(tcp, pose[:3], atol=1e-3)
+        axis = sc.data.xmat[hand].reshape(3, 3)[:, 2]
+        j1 = math.atan2(pose[1], pose[0])
+        want = [
+            math.sin(pose[3]) * math.cos(j1),
+            math.sin(pose[3]) * math.sin(j1),
+            math.cos(pose[3]),
+        ]
+        assert np.allclose(axis, want, atol=1e-6)
+        assert np.allclose(tasks.planar_fk(q), pose, atol=1e-9)
+    with pytest.raises(ConfigError, match="reach"):
+        tasks.planar_ik((1.5, 0.0, 0.1, math.pi, 0.0, 0.3))
+
+
+def test_trajectory_starts_at_home_and_is_timed_by_the_metronome() -> None:
+    env = tasks.make_task("wiping", "h10cm", mode="autonomous")
+    traj = env.operator_trajectory(0.6, seed=2)
+    q0, w0 = traj(0.0)
+    assert np.allclose(q0, HOME_POSTURE, atol=1e-9) and np.allclose(w0, 0.0, atol=1e-5)
+    assert [p.name for p in traj.phases] == ["approach", "press", "grasp", "wipe"]
+    assert traj.phase(traj.periodic_start + 0.1) == "wipe"
+    # different operators differ; the same seed is the same operator
+    other = env.operator_trajectory(0.6, seed=3)
+    assert traj(10.0) == env.operator_trajectory(0.6, seed=2)(10.0)
+    assert not np.allclose(traj(10.0)[0], other(10.0)[0])
+    # velocity is the derivative of the angle
+    t, h = 8.0, 1e-4
+    num = (np.array(traj(t + h)[0]) - np.array(traj(t - h)[0])) / (2 * h)
+    assert np.allclose(traj(t)[1], num, atol=1e-3)
+
+
+# --- demonstrations -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("setting", SETTINGS, ids=lambda s: f"{s[0]}-{s[1]}-{s[2]}")
+def test_demonstration_reaches_its_commanded_frequency(setting, setting_runs) -> None:
+    run = setting_runs[setting]
+    f = setting[2]
+    s = run.summary
+    assert s["failure"] == "", s
+    assert not s["speed_limit"]
+    assert s["n_peaks"] >= 3
+    assert abs(s["measured_hz"] - f) <= DEMO_FREQ_RTOL * f, s
+
+
+@pytest.mark.parametrize("cond", TASKS["wiping"].demo_conditions)
+def test_eraser_is_pressed_with_the_stated_force(cond, setting_runs) -> None:
+    lo, hi = PRESS_FORCE_BAND_N
+    for f in TASKS["wiping"].demo_freqs:
+        fr = setting_runs[("wiping", cond, f)].frame
+        wipe = fr[fr["phase"] == "wipe"]
+        assert lo <= wipe["contact_force_n"].mean() <= hi
+        held = wipe[wipe["t"] >= wipe["t"].iloc[0] + 1.0]
+        assert held["grasped"].min() == 1.0
+
+
+def test_tube_is_held_through_shaking(setting_runs) -> None:
+    for f in TASKS["shaking"].demo_freqs:
+        fr = setting_runs[("shaking", "water10ml", f)].frame
+        shake = fr[fr["phase"] == "shake"]
+        assert len(shake) > 0 and shake["grasped"].min() == 1.0
+        assert shake["tube_lift_m"].min() > 0.04
+        assert np.abs(shake["water_load_nm"]).max() > 0.0
+
+
+def test_spilled_plus_remaining_is_the_initial_mass(setting_runs) -> None:
+    for f in TASKS["mixing"].demo_freqs:
+        fr = setting_runs[("mixing", "salt", f)].frame
+        total = fr["spilled_g"] + fr["remaining_g"]
+        assert (total == 30.0).all()
+    env = tasks.make_task("mixing", "salt_sugar", mode="autonomous")
+    assert env.initial_g == 80.0 and env.metrics()["remaining_g"] == 80.0
+    # knock three salt grains out of the mortar: 3 x 0.625 g spilled, exactly
+    for k in range(3):
+        adr = env._grain_qadr[k]
+        env.data.qpos[adr : adr + 3] = [0.6, 0.3 + 0.02 * k, 0.004]
+    env.data.qpos[env._grain_qadr[3]] = math.nan  # a grain blown up counts as spilled
+    mujoco.mj_forward(env.model, env.data)
+    env._last_tick = -1.0
+    m = env.metrics()
+    assert m["spilled_g"] == 4 * 0.625 and m["spilled_g"] + m["remaining_g"] == 80.0
+
+
+# --- failure criteria -----------------------------------------------------------------------
+
+
+def test_frozen_wiping_operator_completes_no_round_trip() -> None:
+    run = demos.run_demo("wiping", "h10cm", 0.6, 1, EPISODE_S, amplitude=0.0)
+    assert run.env.work_start is not None  # the eraser was held on the surface
+    assert run.summary["failure"] == "no_round_trip_15s"
+
+
+@pytest.mark.parametrize(
+    ("task", "cond", "want"),
+    [("mixing", "salt", "no_mixing_15s"), ("shaking", "water10ml", "no_shaking_15s")],
+)
+def test_frozen_operator_fails_the_motion_criterion(task, cond, want) -> None:
+    run = demos.run_demo(task, cond, 1.0, 1, EPISODE_S, amplitude=0.0)
+    assert run.summary["failure"] == want
+
+
+def test_too_fast_wiping_exceeds_the_speed_limit() -> None:
+    run = demos.run_demo("wiping", "h10cm", 2.0, 1, 8.0)
+    assert run.controller.monitor.speed_limit
+    assert run.summary["failure"] == "speed_limit"
+    env = run.env
+    trace = run.frame[[f"follower_{j}_q" for j in LEARNED_JOINTS]].to_numpy()
+    assert (
+        env.final_failure(run.frame["t"].to_numpy(), trace, run.controller.monitor) == "speed_limit"
+    )
+    assert env.check_failure(8.0, trace[-1], run.controller.monitor) == "speed_limit"
+
+
+def test_missed_grasp_of_a_moved_tube() -> None:
+    run = demos.run_demo("shaking", "water10ml", 1.0, 1, 7.0, object_offset=(0.0, 0.05, 0.0))
+    assert run.summary["failure"] == "grasp_failure"
+    grasp_end = [p for p in run.env.operator_trajectory(1.0, 1).phases if p.name == "grasp"][0]
+    assert run.summary["failure_t"] <= grasp_end.end + 1.0
+    assert not run.env.ever_grasped
+    trace = run.frame[[f"follower_{j}_q" for j in LEARNED_JOINTS]].to_numpy()
+    assert run.env.final_failure(7.0, trace, LimitMonitor()) == "grasp_failure"
+
+
+def test_non_finite_state_is_unstable() -> None:
+    env = tasks.make_task("wiping", "h15cm", mode="autonomous")
+    q = list(HOME_POSTURE)
+    assert env.check_failure(0.0, q) == ""
+    q[2] = math.nan
+    assert env.check_failure(0.0, q) == "unstable"
+
+
+def test_autonomous_replay_of_a_demonstration_grasps_the_tube(setting_runs) -> None:
+    """The follower alone, fed the demonstration's leader response, repeats the grasp."""
+    fr = setting_runs[("shaking", "water10ml", 1.0)].frame
+    cols = {k: [f"leader_{j}_{k}" for j in LEARNED_JOINTS] for k in ("q", "dq", "tau")}
+    arr = {k: fr[c].to_numpy() for k, c in cols.items()}
+    seed = SETTINGS.index(("shaking", "water10ml", 1.0)) % 3
+    env = tasks.make_task("shaking", "water10ml", mode="autonomous", seed=seed)
+
+    def source(t: float):
+        i = min(int(round(t * 500)), len(fr) - 1)
+        return arr["q"][i], arr["dq"][i], arr["tau"][i]
+
+    ctrl = AutonomousController(env.scene, source)
+    m, d = env.model, env.data
+    for _ in range(int(8.0 * 500)):
+        ctrl.step()
+        q = list(ctrl.follower.theta)
+        mujoco.mj_step(m, d)
+        assert env.check_failure(d.time, q, ctrl.monitor) == ""
+    assert env.grasped and env.metrics()["tube_lift_m"] > 0.04

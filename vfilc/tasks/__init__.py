@@ -1,0 +1,81 @@
+"""The wiping, mixing and shaking tasks of *Setup of the Wiping/Mixing/Shaking Task*.
+
+Each task is a scene built on the CRANE-X7 model (:mod:`vfilc.robot`): the task objects are
+added to the follower's workspace with MjSpec.  In ``demo`` mode the scene holds leader and
+follower (the leader in free space, moved by the simulated operator); in ``autonomous`` mode
+the follower alone, at the same place, for the runs of the learned model.
+
+- **Wiping**: a fixed surface whose top is at 10 cm (``h10cm``) or 15 cm (``h15cm``); an
+  eraser loosely held under the open gripper (a spring-loaded slide along the hand axis).
+  The robot presses the eraser onto the surface, which pushes it up between the fingers,
+  grasps it and wipes back and forth; eraser–surface friction resists each stroke.
+- **Mixing**: a mortar of primitive geoms holding 30 g of salt as 48 spheres (``salt``) or
+  salt plus 50 g of sugar as 32 larger, stickier spheres (``salt_sugar``); a pestle loosely
+  held in the open gripper.  The robot grasps the pestle, places it in the mortar and mixes
+  in circles.  Grain mass outside the mortar is the spillage.
+- **Shaking**: a plugged test tube standing in a rack.  The robot grasps it, pulls it out and
+  shakes it by rolling the wrist (J7).  The water (10 or 25 mL) is a lumped mass on a damped
+  slide along the tube's axis; it loads the wrist.
+
+:func:`make_task` returns a :class:`TaskEnv`: the scene, the seeded initial state, the
+operator's task-phase trajectory for a metronome frequency, the task metrics and the paper's
+failure criteria, with the frequency measured on the task's joint (wiping J2, mixing J4,
+shaking J7) by :func:`vfilc.frequency.measure_frequency`.
+
+Per control tick a run calls ``controller.step()``, ``mujoco.mj_step`` and then
+:meth:`TaskEnv.check_failure` (which also does the task's bookkeeping: grasp, lift-off).
+"""
+
+from __future__ import annotations
+
+from vfilc.config import check_seed, check_task
+from vfilc.tasks.base import (
+    METRICS,
+    MODES,
+    SPACING,
+    Phase,
+    Pose,
+    TaskEnv,
+    TaskTrajectory,
+    check_condition,
+    check_mode,
+    planar_fk,
+    planar_ik,
+)
+from vfilc.tasks.mixing import MixingEnv
+from vfilc.tasks.shaking import ShakingEnv
+from vfilc.tasks.wiping import WipingEnv
+
+__all__ = [
+    "MODES",
+    "SPACING",
+    "METRICS",
+    "Pose",
+    "Phase",
+    "TaskTrajectory",
+    "TaskEnv",
+    "WipingEnv",
+    "MixingEnv",
+    "ShakingEnv",
+    "check_mode",
+    "check_condition",
+    "make_task",
+    "planar_ik",
+    "planar_fk",
+]
+
+_ENVS: dict[str, type[TaskEnv]] = {"wiping": WipingEnv, "mixing": MixingEnv, "shaking": ShakingEnv}
+
+
+def make_task(task: str, condition: str, *, mode: str = "demo", seed: int = 0) -> TaskEnv:
+    """The scene of ``task`` under ``condition`` (``TASKS[task].conditions``).
+
+    ``mode="demo"``: leader and follower (bilateral demonstrations); ``"autonomous"``: the
+    follower alone.  ``seed`` draws the initial-state noise.  Every argument is checked
+    before anything is built.
+    """
+    check_task(task)
+    check_condition(task, condition)
+    check_mode(mode)
+    seed = check_seed(seed)
+    return _ENVS[task](condition, mode, seed)
