@@ -289,3 +289,24 @@ def test_protocol_follows_the_paper_counts():
     assert len(ci) == 2 * 2 * 2 * 2 and {s.n_iterations for s in ci if s.method == "vfilc"} == {4}
     with pytest.raises(ConfigError, match="non_vfil"):
         protocol_specs("shaking", "ci", {"vfilc": "a.pt"})
+
+
+def test_warmup_feeds_the_rest_before_the_first_step():
+    leader = ModelLeader(
+        Counter(),
+        "vfilc",
+        1.0,
+        0.5,
+        1.0,
+        1.0,
+        warmup=3,
+        read_follower=lambda: ([0.1] * 7, [0.0] * 7, [0.0] * 7),
+    )
+    q, _, _ = leader(0.0)
+    assert leader.predictor.k == 4 and q[0] == 4.0  # three rest steps, then the real one
+    assert all(np.array_equal(x, leader.predictor.inputs[0]) for x in leader.predictor.inputs)
+    leader(0.04)
+    assert leader.predictor.k == 5  # no warm-up after the first step
+    leader.reset()
+    leader(0.0)
+    assert leader.predictor.k == 4

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from vfilc import learning
-from vfilc.config import LEARNED_JOINTS, PROFILES, ConfigError
+from vfilc.config import LEARNED_JOINTS, PROFILES, WARMUP_STEPS, ConfigError
 from vfilc.frequency import measure_frequency
 from vfilc.model import INPUT_NAMES, OUTPUT_NAMES
 
@@ -80,7 +80,7 @@ def test_non_vfil_dataset_keeps_real_time():
 def test_shaking_demos_are_cut_at_100_s():
     long = fake_demo(1.0, seconds=104.0)
     ins, _ = learning.build_dataset([(long, 1.0)], "shaking", "non_vfil")
-    assert max(len(x) for x in ins) == 100 * 25
+    assert max(len(x) for x in ins) == 100 * 25 + WARMUP_STEPS
 
 
 def test_missing_columns_and_missing_index_are_named(tmp_path, monkeypatch):
@@ -111,3 +111,10 @@ def test_training_stage_is_cached_and_keyed(tmp_path, monkeypatch):
     longer = dataclasses.replace(tiny, epochs=3)
     with pytest.raises(AssertionError, match="reused"):
         learning.train_task_model("shaking", "vfilc", longer, progress=False)
+
+
+def test_every_sequence_begins_with_the_same_rest():
+    ins, outs = learning.build_dataset([(fake_demo(0.8), 0.8)], "wiping", "vfilc")
+    for x, y in zip(ins, outs, strict=True):
+        assert np.all(x[:WARMUP_STEPS] == x[WARMUP_STEPS])
+        assert np.all(y[:WARMUP_STEPS] == y[WARMUP_STEPS])

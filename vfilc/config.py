@@ -21,6 +21,7 @@ __all__ = [
     "CONTROL_DT",
     "MODEL_HZ",
     "N_OFFSETS",
+    "WARMUP_STEPS",
     "EPISODE_S",
     "LEARNED_JOINTS",
     "ConfigError",
@@ -49,6 +50,9 @@ MODEL_HZ: float = 25.0
 N_OFFSETS: int = 20
 #: Length of one autonomous iteration in seconds.
 EPISODE_S: float = 15.0
+#: Model steps of rest prepended to every training sequence and fed to the model before an
+#: autonomous run starts, so that its recurrent state begins every task the same way.
+WARMUP_STEPS: int = 25
 #: The joints the model sees: J3 is locked, the gripper is the seventh.
 LEARNED_JOINTS: tuple[str, ...] = ("j1", "j2", "j4", "j5", "j6", "j7", "grip")
 

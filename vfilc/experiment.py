@@ -32,6 +32,7 @@ from .config import (
     EPISODE_S,
     LEARNED_JOINTS,
     MODEL_HZ,
+    WARMUP_STEPS,
     ConfigError,
     Profile,
     check_frequency,
@@ -142,6 +143,7 @@ class ModelLeader:
     read_follower: FollowerReader | None = None
     hz: float = CONTROL_HZ
     model_hz: float = MODEL_HZ
+    warmup: int = 0  #: rest steps fed to the model before its first real step
     step_ticks: np.ndarray = field(init=False)
     outputs: list[np.ndarray] = field(init=False, default_factory=list)
     done_ticks: list[int] = field(init=False, default_factory=list)
@@ -188,7 +190,11 @@ class ModelLeader:
             if self.read_follower is None:
                 raise ConfigError("ModelLeader.read_follower is not set")
             q, dq, tau = self.read_follower()
-            y = np.asarray(self.predictor.step(self.model_input(q, dq, tau)), dtype=float)
+            x = self.model_input(q, dq, tau)
+            if not self.done_ticks:
+                for _ in range(self.warmup):  # the rest every training sequence begins with
+                    self.predictor.step(x)
+            y = np.asarray(self.predictor.step(x), dtype=float)
             self.outputs.append(y)
             self.done_ticks.append(tick)
             self._held = (
@@ -230,6 +236,7 @@ def run_iteration(
     *,
     seed: int,
     duration_s: float = EPISODE_S,
+    warmup: int = WARMUP_STEPS,
 ) -> Iteration:
     """One 15 s autonomous iteration of ``env``'s task with the model at ``f_ref``.
 
@@ -245,7 +252,7 @@ def run_iteration(
     method = check_method(method)
     spec = env.spec
     env.reset(seed)
-    leader = ModelLeader(predictor, method, f_ref, spec.f0, label, duration_s)
+    leader = ModelLeader(predictor, method, f_ref, spec.f0, label, duration_s, warmup=warmup)
     ctrl = AutonomousController(env.scene, leader)
     fo = ctrl.follower
     leader.read_follower = lambda: (fo.theta, fo.omega, fo.tau_res)

@@ -34,7 +34,15 @@ import torch
 from . import model as model_mod
 from . import vfil as vfil_mod
 from .cache import Store
-from .config import DATA_DIR, MODEL_HZ, ConfigError, Profile, check_profile, check_task
+from .config import (
+    DATA_DIR,
+    MODEL_HZ,
+    WARMUP_STEPS,
+    ConfigError,
+    Profile,
+    check_profile,
+    check_task,
+)
 from .experiment import check_method
 from .model import INPUT_NAMES, OUTPUT_NAMES, StepPredictor, load_model, save_model, train
 
@@ -76,12 +84,16 @@ def sequences_from_demo(
     f0: float,
     *,
     max_s: float | None = None,
+    warmup: int = WARMUP_STEPS,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Cut one demonstration into model input and output sequences (one per offset).
 
     ``frequency`` is the demonstration's motion frequency (its label);
     ``max_s`` drops the part after that many seconds (the paper keeps the
-    first 100 s of each shaking demonstration).
+    first 100 s of each shaking demonstration).  Each sequence starts with
+    ``warmup`` copies of its first sample (the arm at rest): an autonomous run
+    feeds the model the same rest before it starts (:class:`ModelLeader`), so
+    that the recurrent state is already settled when the task begins.
     """
     method = check_method(method)
     x = demo_matrix(demo)
@@ -93,9 +105,10 @@ def sequences_from_demo(
         eps = vfil_mod.non_vfil_resample(x, frequency)
     ins, outs = [], []
     for e in eps:
-        label = np.full((len(e.data), 1), e.label)
-        ins.append(np.hstack([label, e.data[:, _FOLLOWER_COLUMNS]]))
-        outs.append(e.data)
+        data = np.vstack([np.repeat(e.data[:1], warmup, axis=0), e.data]) if warmup else e.data
+        label = np.full((len(data), 1), e.label)
+        ins.append(np.hstack([label, data[:, _FOLLOWER_COLUMNS]]))
+        outs.append(data)
     return ins, outs
 
 
