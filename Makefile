@@ -50,8 +50,9 @@ test: lint
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_closed_loop.py
+	$(BIN)/python benchmarks/bench_bilateral.py
 	$(BIN)/python benchmarks/bench_model_step.py
-	@if [ -f benchmarks/bench_bilateral.py ]; then $(BIN)/python benchmarks/bench_bilateral.py; fi
 
 lab: $(STAMP)
 	$(BIN)/jupyter lab --notebook-dir=notebooks

@@ -11,4 +11,5 @@ parts:
   - caption: About this companion
     chapters:
       - file: deviations
+      - file: reproducibility
       - file: references

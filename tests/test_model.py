@@ -386,3 +386,14 @@ def test_windows_per_sequence_sets_the_epoch_size():
     assert (0, 0) in starts and (1, 0) in starts and len(starts) == 4
     with pytest.raises(ConfigError, match="windows_per_sequence"):
         train([np.zeros((20, 22))], [np.zeros((20, 42))], epochs=1, windows_per_sequence=2)
+
+
+def test_input_noise_is_seeded_and_changes_training() -> None:
+    xs, ys = _sine_data()
+    kw = {"epochs": 2, "lr": 1e-3, "batch_size": 3, "window": 10, "progress": False, **SMALL}
+    a = train(xs, ys, seed=3, input_noise=0.2, anchored=True, windows_per_sequence=2, **kw)
+    b = train(xs, ys, seed=3, input_noise=0.2, anchored=True, windows_per_sequence=2, **kw)
+    c = train(xs, ys, seed=3, anchored=True, windows_per_sequence=2, **kw)
+    assert a.losses == b.losses and a.losses != c.losses
+    with pytest.raises(ConfigError, match="input_noise"):
+        train(xs, ys, seed=3, input_noise=-1.0, **kw)

@@ -138,6 +138,7 @@ class TrainingSchedule:
     windows_per_sequence: int
     num_layers: int
     anchored: bool = True  #: one window per sequence starts at the beginning of the task
+    input_noise: float = 0.1  #: std of the noise on the standardised follower inputs
     hidden: int = model_mod.DEFAULT_HIDDEN
     lr: float = 1e-4
     batch_size: int = 20
@@ -235,6 +236,7 @@ def train_task_model(
             window=window,
             windows_per_sequence=schedule.windows_per_sequence,
             anchored=schedule.anchored,
+            input_noise=schedule.input_noise,
             seed=schedule.seed,
             num_layers=schedule.num_layers,
             hidden=schedule.hidden,

@@ -469,6 +469,7 @@ def train(
     window: int | None = None,
     windows_per_sequence: int | None = None,
     anchored: bool = False,
+    input_noise: float = 0.0,
     seed: int = 0,
     num_layers: int = DEFAULT_NUM_LAYERS,
     hidden: int = DEFAULT_HIDDEN,
@@ -490,7 +491,9 @@ def train(
     ``windows_per_sequence`` of them if that is given; with ``anchored`` the first window of
     every episode starts at its first step, so that the model learns to begin a task from
     rest with a fresh state, as it must in an autonomous run.  Without ``window`` each
-    episode is used whole (unequal lengths are padded and masked).
+    episode is used whole (unequal lengths are padded and masked).  ``input_noise`` adds
+    Gaussian noise of that standard deviation to the standardised follower inputs (not the
+    label), so that the model cannot simply copy its input forward.
 
     Reproducibility: weights are initialised under ``torch.manual_seed(seed)`` (the caller's
     global torch RNG is left untouched) and the windows and order of epoch ``e`` come from
@@ -541,6 +544,13 @@ def train(
         raise ConfigError(f"resume must be True or False, got {resume!r}")
     if not isinstance(anchored, bool):
         raise ConfigError(f"anchored must be True or False, got {anchored!r}")
+    if (
+        isinstance(input_noise, bool)
+        or not isinstance(input_noise, numbers.Real)
+        or not math.isfinite(float(input_noise))
+        or input_noise < 0
+    ):
+        raise ConfigError(f"input_noise must be a number >= 0, got {input_noise!r}")
 
     in_norm = Normalizer().fit(np.concatenate(xs_raw))
     out_norm = Normalizer().fit(np.concatenate(ys_raw))
@@ -559,6 +569,7 @@ def train(
         "window": window,
         "windows_per_sequence": windows_per_sequence,
         "anchored": bool(anchored),
+        "input_noise": float(input_noise),
         "seed": seed,
         "data": _fingerprint(xs_raw, ys_raw),
     }
@@ -617,8 +628,17 @@ def train(
     )
     for epoch in bar:
         batch_losses = []
-        for batch in _epoch_batches(lengths, window, batch_size, seed, epoch, windows_per_sequence):
+        batches = _epoch_batches(
+            lengths, window, batch_size, seed, epoch, windows_per_sequence, anchored
+        )
+        noise_gen = torch.Generator().manual_seed(int(seed) * 1_000_003 + epoch)
+        for batch in batches:
             x, y, mask = _make_batch(batch, xs, ys)
+            if input_noise:
+                # response noise only: the label (column 0) stays exact
+                n = torch.randn(x.shape, generator=noise_gen) * input_noise
+                n[..., 0] = 0.0
+                x = x + n
             pred, _ = net(x)
             if mask is None:
                 loss = torch.mean((pred - y) ** 2)
