@@ -226,11 +226,11 @@ PROFILES: dict[str, Profile] = {
         "full",
         n_trials=5,
         n_iterations=10,
-        epochs=300,
+        epochs=100,
         window_s=12.0,
         max_retries=5,
         demo_s=40.0,
-        num_layers=8,
+        num_layers=2,
     ),
     "ci": Profile(
         "ci",
