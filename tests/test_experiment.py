@@ -310,3 +310,54 @@ def test_warmup_feeds_the_rest_before_the_first_step():
     leader.reset()
     leader(0.0)
     assert leader.predictor.k == 4
+
+
+def test_simulation_faults_are_named():
+    import mujoco
+
+    from vfilc.experiment import simulation_fault
+
+    env = ArmOnlyEnv()
+    env.reset(0)
+    m, d = env.scene.model, env.scene.data
+    assert simulation_fault(m, d) == ""
+    d.qvel[0] = np.nan
+    assert simulation_fault(m, d) == "unstable: non-finite state"
+    env.reset(0)
+    d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number = 1
+    assert simulation_fault(m, d) == "unstable: mujoco warning bad_qacc"
+    env.reset(0)
+    d.xpos[3, 2] = 10.0
+    assert simulation_fault(m, d) == "unstable: body flung out of the scene"
+
+
+@pytest.mark.slow
+def test_an_unstable_iteration_is_a_failure_and_the_trial_goes_on():
+    from vfilc.experiment import TrialSpec, run_trial
+
+    env = ArmOnlyEnv()
+
+    class Exploding(Replay):
+        def step(self, x):
+            y = super().step(x)
+            if self.k == 60 and self.explode:  # the physics blows up mid-iteration
+                env.scene.data.qacc_warmstart[:] = np.nan
+                env.scene.data.qvel[0] = 1e30
+            return y
+
+    model = Exploding(0.6, amp=0.1)
+    model.explode = True
+    first = {"done": False}
+    real_reset = env.reset
+
+    def reset(seed):
+        real_reset(seed)
+        if first["done"]:
+            model.explode = False
+        first["done"] = True
+
+    env.reset = reset
+    spec = TrialSpec("wiping", "vfilc", "h10cm", 0.6, "basic", 0, 2, 2, "unused", 1)
+    table = run_trial(spec, env=env, predictor=model)
+    assert table.failure.iloc[0].startswith("unstable")
+    assert table.success.tolist() == [False, True, True]

@@ -55,6 +55,7 @@ __all__ = [
     "Iteration",
     "TRAJECTORY_COLUMNS",
     "run_iteration",
+    "simulation_fault",
     "TrialSpec",
     "run_trial",
     "ilc_violations",
@@ -227,6 +228,31 @@ TRAJECTORY_COLUMNS: tuple[str, ...] = ("t",) + tuple(
 )
 
 
+#: MuJoCo's warnings that mean the simulation can no longer be trusted.
+_FATAL_WARNINGS: tuple[tuple[str, int], ...] = (
+    ("bad_qacc", int(mujoco.mjtWarning.mjWARN_BADQACC)),
+    ("bad_qpos", int(mujoco.mjtWarning.mjWARN_BADQPOS)),
+    ("bad_qvel", int(mujoco.mjtWarning.mjWARN_BADQVEL)),
+    ("contact_full", int(mujoco.mjtWarning.mjWARN_CONTACTFULL)),
+    ("constraint_full", int(mujoco.mjtWarning.mjWARN_CNSTRFULL)),
+)
+#: A body farther than this from the origin (m) has been flung out of the scene.
+SCENE_RADIUS_M: float = 3.0
+
+
+def simulation_fault(m: mujoco.MjModel, d: mujoco.MjData) -> str:
+    """Why the simulation became untrustworthy, or ``''``: NaN, a MuJoCo warning, a body
+    flung out of the scene.  An iteration that faults ends as a failure with this reason."""
+    if not np.isfinite(d.qpos).all() or not np.isfinite(d.qvel).all():
+        return "unstable: non-finite state"
+    for name, idx in _FATAL_WARNINGS:
+        if d.warning[idx].number > 0:
+            return f"unstable: mujoco warning {name}"
+    if m.nbody > 1 and float(np.max(np.abs(d.xpos[1:]))) > SCENE_RADIUS_M:
+        return "unstable: body flung out of the scene"
+    return ""
+
+
 def run_iteration(
     env: Any,
     predictor: Predictor,
@@ -269,8 +295,8 @@ def run_iteration(
             traj[n, 8:15] = fo.omega
             traj[n, 15:22] = fo.tau_res
             mujoco.mj_step(m, d)
-            if not np.isfinite(d.qpos).all() or not np.isfinite(d.qvel).all():
-                failure = "unstable"
+            failure = simulation_fault(m, d)
+            if failure:
                 break
             failure = env.check_failure(d.time, fo.theta, ctrl.monitor)
             if failure:
