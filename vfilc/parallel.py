@@ -322,6 +322,7 @@ def run_sweep(
         desc=getattr(fn, "__name__", "sweep"),
         disable=not progress,
         dynamic_ncols=True,
+        mininterval=10.0,  # a few lines, not hundreds, when the bar lands in a notebook
     )
     failures: list[TrialFailure] = []
     done_q: queue.SimpleQueue = queue.SimpleQueue()

@@ -22,6 +22,7 @@ __all__ = [
     "plot_abs_error_per_iteration",
     "figure_grid",
     "plot_baseline",
+    "legend",
 ]
 
 #: one colour per group (gain set or method), stable across chapters
@@ -141,3 +142,10 @@ def plot_baseline(
     ax.axhline(mean, color=COLORS["non_vfil"], ls=":", lw=1.5, label=label)
     ax.axhspan(mean - std, mean + std, color=COLORS["non_vfil"], alpha=0.15, lw=0)
     return ax
+
+
+def legend(ax: Axes, **kwargs: object) -> None:
+    """A legend, if anything on ``ax`` has a label (no warning on an empty panel)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(handles, labels, **kwargs)
