@@ -46,6 +46,7 @@ def test_book_refuses_missing_chapters(tmp_path, monkeypatch):
 def _mini_book(tmp_path: Path, page: str) -> Path:
     book = tmp_path / "book"
     book.mkdir(parents=True)
+    (book / "_static").mkdir()  # the config serves MathJax from there
     shutil.copy(ROOT / "book" / "_config.yml", book)
     shutil.copy(ROOT / "book" / "references.bib", book)
     (book / "_toc.yml").write_text("format: jb-book\nroot: intro\nchapters:\n  - file: page\n")
