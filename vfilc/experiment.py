@@ -10,8 +10,8 @@ the model runs slower, at
 
 Model steps are snapped to the nearest 500 Hz tick; between two steps the
 model's outputs are held (zeroth-order hold), and its inputs are read at the
-step's tick.  VFILC changes both the frequency label and the sampling
-frequency with ``f_ref``; non-VFIL keeps the label at the command.
+step's tick.  Under VFILC the label and the model's clock move together
+with ``f_ref``; non-VFIL keeps the label at the command.
 """
 
 from __future__ import annotations
