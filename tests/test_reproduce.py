@@ -70,3 +70,27 @@ def test_strict_build_fails_on_broken_reference_and_missing_figure(tmp_path):
     assert bad.returncode != 0
     log = bad.stdout + bad.stderr
     assert "unknown document" in log and "gone.png" in log
+
+
+@pytest.mark.slow
+def test_a_failing_chapter_stops_with_its_cell_and_error(tmp_path, monkeypatch):
+    import nbformat
+
+    monkeypatch.setenv("VFILC_DATA", str(tmp_path / "data"))
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [
+        nbformat.v4.new_code_cell('profile = "full"', metadata={"tags": ["parameters"]}),
+        nbformat.v4.new_code_cell("x = 1"),
+        nbformat.v4.new_code_cell("raise ValueError('the demonstrations are gone')"),
+    ]
+    nb.metadata["kernelspec"] = {"name": "vfilc", "display_name": "vfilc", "language": "python"}
+    src = tmp_path / "99_broken.ipynb"
+    nbformat.write(nb, src)
+    out = tmp_path / "chapters"
+    with pytest.raises(RuntimeError) as err:
+        reproduce.run_notebook(src, "ci", out_dir=out)
+    text = str(err.value)
+    assert "99_broken.ipynb failed in cell" in text
+    assert "raise ValueError" in text and "the demonstrations are gone" in text
+    assert not (out / "99_broken.ipynb").exists()  # no half chapter left for the book
+    assert (out / ".99_broken.failed.ipynb").exists()
