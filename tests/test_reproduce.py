@@ -77,6 +77,7 @@ def test_a_failing_chapter_stops_with_its_cell_and_error(tmp_path, monkeypatch):
     import nbformat
 
     monkeypatch.setenv("VFILC_DATA", str(tmp_path / "data"))
+    monkeypatch.setattr(reproduce, "DATA_DIR", tmp_path / "data")  # keep timings.csv clean
     nb = nbformat.v4.new_notebook()
     nb.cells = [
         nbformat.v4.new_code_cell('profile = "full"', metadata={"tags": ["parameters"]}),
