@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from .config import LEARNED_JOINTS, ConfigError, check_positive_int, check_seed
 

@@ -313,7 +313,7 @@ def run_sweep(
         else:
             todo.append(i)
 
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     bar = tqdm(
         total=len(specs),
