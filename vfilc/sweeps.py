@@ -32,7 +32,7 @@ from .config import (
     check_seed,
 )
 from .ilc import run_ilc
-from .toyplant import SaturatingPlant
+from .toyplant import SaturatingPlant, attempt_rows, trial_seed
 
 __all__ = ["toy_specs", "toy_trial", "trial_seed", "busy_oscillator"]
 
@@ -46,11 +46,6 @@ _SPEC_KEYS = {
     "plant",
     "steps_per_iteration",
 }
-
-
-def trial_seed(seed: int, f_cmd: float, trial: int) -> int:
-    """The per-trial seed of :func:`vfilc.toyplant.toy_sweep` (independent of the gains)."""
-    return int(np.random.SeedSequence([seed, int(round(f_cmd * 1000)), trial]).generate_state(1)[0])
 
 
 def busy_oscillator(steps: int, f_hz: float) -> float:
@@ -134,25 +129,5 @@ def toy_trial(spec: Mapping[str, Any]) -> pd.DataFrame:
         return plant.run(f_ref, rng)
 
     attempts = run_ilc(call, f_cmd, g, spec["n_iterations"], max_retries=spec.get("max_retries", 5))
-    rows = [
-        {
-            "task": "toy",
-            "method": "vfilc",
-            "condition": "toy",
-            "f_cmd": f_cmd,
-            "gain_set": name,
-            "kp": g.kp,
-            "ki": g.ki,
-            "kd": g.kd,
-            "trial": trial,
-            "attempt": at.attempt,
-            "iteration": at.iteration,
-            "f_ref": at.f_ref,
-            "f_res": at.f_res,
-            "success": at.success,
-            "failure": at.failure,
-            "seed": ts,
-        }
-        for at in attempts
-    ]
+    rows = attempt_rows(attempts, f_cmd, name, trial, ts)
     return pd.DataFrame(rows)

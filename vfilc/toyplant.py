@@ -24,9 +24,9 @@ import numpy as np
 import pandas as pd
 
 from .config import GAIN_SETS, check_frequency, check_gains, check_positive_int, check_seed
-from .ilc import run_ilc
+from .ilc import Attempt, run_ilc
 
-__all__ = ["SaturatingPlant", "toy_sweep"]
+__all__ = ["SaturatingPlant", "toy_sweep", "trial_seed", "attempt_rows"]
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,39 @@ class SaturatingPlant:
         return float(self.response(f_ref)) + float(rng.normal(0.0, self.noise_hz)), ""
 
 
+def trial_seed(seed: int, f_cmd: float, trial: int) -> int:
+    """The seed of one toy trial: the same for every gain set, so they meet the same noise."""
+    return int(np.random.SeedSequence([seed, int(round(f_cmd * 1000)), trial]).generate_state(1)[0])
+
+
+def attempt_rows(
+    attempts: list[Attempt], f_cmd: float, gain_set: str, trial: int, seed: int
+) -> list[dict]:
+    """A toy trial's attempts as rows of the results-table schema."""
+    g = check_gains(gain_set)
+    return [
+        {
+            "task": "toy",
+            "method": "vfilc",
+            "condition": "toy",
+            "f_cmd": f_cmd,
+            "gain_set": gain_set,
+            "kp": g.kp,
+            "ki": g.ki,
+            "kd": g.kd,
+            "trial": trial,
+            "attempt": at.attempt,
+            "iteration": at.iteration,
+            "f_ref": at.f_ref,
+            "f_res": at.f_res,
+            "success": at.success,
+            "failure": at.failure,
+            "seed": seed,
+        }
+        for at in attempts
+    ]
+
+
 def toy_sweep(
     plant: SaturatingPlant,
     f_cmds: tuple[float, ...],
@@ -85,37 +118,14 @@ def toy_sweep(
     for f_cmd in f_cmds:
         for name, g in gains.items():
             for trial in range(n_trials):
-                trial_seed = int(
-                    np.random.SeedSequence([seed, int(round(f_cmd * 1000)), trial]).generate_state(
-                        1
-                    )[0]
-                )
-                rng = np.random.default_rng(trial_seed)
+                ts = trial_seed(seed, f_cmd, trial)
+                rng = np.random.default_rng(ts)
 
                 def call(f_ref: float, i: int, a: int, rng=rng) -> tuple[float | None, str]:
                     return plant.run(f_ref, rng)
 
-                for at in run_ilc(call, f_cmd, g, n_iterations, max_retries=max_retries):
-                    rows.append(
-                        {
-                            "task": "toy",
-                            "method": "vfilc",
-                            "condition": "toy",
-                            "f_cmd": f_cmd,
-                            "gain_set": name,
-                            "kp": g.kp,
-                            "ki": g.ki,
-                            "kd": g.kd,
-                            "trial": trial,
-                            "attempt": at.attempt,
-                            "iteration": at.iteration,
-                            "f_ref": at.f_ref,
-                            "f_res": at.f_res,
-                            "success": at.success,
-                            "failure": at.failure,
-                            "seed": trial_seed,
-                        }
-                    )
+                attempts = run_ilc(call, f_cmd, g, n_iterations, max_retries=max_retries)
+                rows += attempt_rows(attempts, f_cmd, name, trial, ts)
     return pd.DataFrame(rows)
 
 
