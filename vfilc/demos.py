@@ -27,7 +27,6 @@ import datetime as dt
 import hashlib
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -41,6 +40,7 @@ import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from vfilc import config
+from vfilc.cache import atomic_write
 from vfilc.config import (
     CONTROL_HZ,
     DATA_DIR,
@@ -407,9 +407,7 @@ def config_hash(task: str, profile: str | Profile) -> str:
 
 
 def _atomic_write_bytes(path: Path, payload: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(payload)
-    os.replace(tmp, path)
+    atomic_write(path, lambda fh: fh.write(payload))
 
 
 def _write_parquet(path: Path, frame: pd.DataFrame, meta: dict[str, object]) -> None:
@@ -417,9 +415,7 @@ def _write_parquet(path: Path, frame: pd.DataFrame, meta: dict[str, object]) -> 
     schema_meta = dict(table.schema.metadata or {})
     schema_meta[_META_KEY] = json.dumps(_jsonable(meta), sort_keys=True).encode()
     table = table.replace_schema_metadata(schema_meta)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    atomic_write(path, lambda fh: pq.write_table(table, fh))
 
 
 def _read_meta(path: Path) -> dict[str, object] | None:

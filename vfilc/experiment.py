@@ -17,7 +17,6 @@ with ``f_ref``; non-VFIL keeps the label at the command.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -366,10 +365,9 @@ def _predictor(path: str) -> Predictor:
 
 
 def _atomic_parquet(df: Any, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    from .cache import atomic_write
+
+    atomic_write(path, lambda fh: df.to_parquet(fh, index=False))
 
 
 def run_trial(spec: TrialSpec, env: Any = None, predictor: Predictor | None = None) -> Any:
@@ -588,9 +586,9 @@ def run_protocol(
         tables = run_sweep(run_trial, specs, executor=ex, store=store, progress=progress)
     table = pd.concat(tables, ignore_index=True)
     _atomic_parquet(table, root / f"{spec.name}.parquet")
-    tmp = root / f".{spec.name}.csv.tmp"
-    table.to_csv(tmp, index=False)
-    os.replace(tmp, root / f"{spec.name}.csv")
+    from .cache import atomic_write
+
+    atomic_write(root / f"{spec.name}.csv", lambda fh: fh.write(table.to_csv(index=False).encode()))
     return table
 
 

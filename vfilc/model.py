@@ -37,7 +37,6 @@ import hashlib
 import math
 import numbers
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +47,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from .cache import atomic_write
 from .config import LEARNED_JOINTS, ConfigError, check_positive_int, check_seed
 
 __all__ = [
@@ -248,23 +248,8 @@ def _plain(value: Any, where: str) -> Any:
 
 
 def _atomic_torch_save(obj: Any, path: str | os.PathLike[str]) -> Path:
-    """``torch.save`` to a temporary file next to ``path``, then ``os.replace`` it in place."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(obj, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return target
+    """``torch.save`` to ``path`` atomically (:func:`vfilc.cache.atomic_write`)."""
+    return atomic_write(Path(path), lambda fh: torch.save(obj, fh))
 
 
 def _read(path: str | os.PathLike[str], fmt: str) -> dict[str, Any]:
