@@ -397,6 +397,26 @@ class TaskEnv:
         rows = np.flatnonzero((d.efc_type[:n] == _EQUALITY) & (d.efc_id[:n] == self._lock))
         return float(np.linalg.norm(d.efc_force[rows[:3]])) if rows.size else 0.0
 
+    def _hang_on_slide(
+        self, spec: mujoco.MjSpec, name: str, z0: float, travel: float
+    ) -> mujoco.MjsBody:
+        """A loosely held object: a body on a spring-loaded slide along the hand's axis,
+        ``travel`` long, with the grasp lock on that slide.  Returns the body for its geoms."""
+        hand = spec.body("follower_link7")
+        body = hand.add_body(name=name, pos=[0.0, 0.0, z0])
+        body.add_joint(
+            name=f"{name}_slide",
+            type=mujoco.mjtJoint.mjJNT_SLIDE,
+            axis=[0.0, 0.0, 1.0],
+            range=[0.0, travel],
+            stiffness=[10.0, 0.0, 0.0],
+            springref=travel,
+            damping=[1.0, 0.0, 0.0],
+            armature=0.002,
+        )
+        self._add_slide_lock(spec, f"{name}_slide")
+        return body
+
     def _add_slide_lock(self, spec: mujoco.MjSpec, joint: str) -> None:
         spec.add_equality(
             name="grasp_lock",

@@ -83,19 +83,7 @@ class MixingEnv(TaskEnv):
                 quat=[math.cos(a / 2.0), 0.0, 0.0, math.sin(a / 2.0)],
                 rgba=stone,
             )
-        hand = spec.body("follower_link7")
-        pe = hand.add_body(name="pestle", pos=[0.0, 0.0, _PESTLE_Z0])
-        pe.add_joint(
-            name="pestle_slide",
-            type=mujoco.mjtJoint.mjJNT_SLIDE,
-            axis=[0.0, 0.0, 1.0],
-            range=[0.0, _PESTLE_TRAVEL],
-            stiffness=[10.0, 0.0, 0.0],
-            springref=_PESTLE_TRAVEL,
-            damping=[1.0, 0.0, 0.0],
-            armature=0.002,
-        )
-        self._add_slide_lock(spec, "pestle_slide")
+        pe = self._hang_on_slide(spec, "pestle", _PESTLE_Z0, _PESTLE_TRAVEL)
         pe.add_geom(
             name="pestle",
             type=mujoco.mjtGeom.mjGEOM_CAPSULE,

@@ -50,19 +50,7 @@ class WipingEnv(TaskEnv):
             rgba=[0.55, 0.42, 0.3, 1.0],
             friction=[ERASER_FRICTION, 0.005, 0.0001],
         )
-        hand = spec.body("follower_link7")
-        er = hand.add_body(name="eraser", pos=[0.0, 0.0, _ERASER_Z0])
-        er.add_joint(
-            name="eraser_slide",
-            type=mujoco.mjtJoint.mjJNT_SLIDE,
-            axis=[0.0, 0.0, 1.0],
-            range=[0.0, _ERASER_TRAVEL],
-            stiffness=[10.0, 0.0, 0.0],
-            springref=_ERASER_TRAVEL,
-            damping=[1.0, 0.0, 0.0],
-            armature=0.002,
-        )
-        self._add_slide_lock(spec, "eraser_slide")
+        er = self._hang_on_slide(spec, "eraser", _ERASER_Z0, _ERASER_TRAVEL)
         blue = [0.25, 0.45, 0.85, 1.0]
         er.add_geom(
             name="eraser",
