@@ -99,6 +99,32 @@ def test_small_shapes() -> None:
 # ----------------------------------------------------------------------------- normaliser
 
 
+def test_noise_floor_keeps_a_dithering_joint_from_dominating() -> None:
+    rng = np.random.default_rng(2)
+    moving = np.sin(np.linspace(0, 20, 2000)) * 0.3
+    dither = rng.integers(-1, 2, size=2000) * 1.5e-3  # one encoder count either way
+    data = np.stack([moving, dither], axis=1)
+    plain = Normalizer().fit(data)
+    floored = Normalizer().fit(data, floor=[0.01, 0.01])
+    assert plain.std[1] < 2e-3 and floored.std[1] == 0.01
+    assert floored.std[0] == pytest.approx(plain.std[0])
+    # the dither's share of a unit-variance loss shrinks by (std / floor)^2
+    assert np.var(floored.transform(data)[:, 1]) < 0.03
+    for bad in ([0.01], [0.01, -1.0], [0.01, np.nan]):
+        with pytest.raises(ConfigError, match="floor"):
+            Normalizer().fit(data, floor=bad)
+
+
+def test_model_floors_follow_the_feature_names() -> None:
+    from vfilc.model import INPUT_NAMES, OUTPUT_NAMES, STD_FLOOR, _floors
+
+    fin, fout = _floors(INPUT_NAMES), _floors(OUTPUT_NAMES)
+    assert fin[0] == STD_FLOOR["label"] == 1.0  # the label is scaled in Hz
+    assert fin[INPUT_NAMES.index("follower_j1_q")] == STD_FLOOR["q"]
+    assert fout[OUTPUT_NAMES.index("leader_grip_dq")] == STD_FLOOR["dq"]
+    assert fout[OUTPUT_NAMES.index("follower_j7_tau")] == STD_FLOOR["tau"]
+
+
 def test_normalizer_roundtrip_and_floor() -> None:
     rng = np.random.default_rng(1)
     data = rng.normal(size=(3, 50, 4)) * [1.0, 10.0, 0.1, 0.0] + [0.0, 5.0, -1.0, 7.0]

@@ -131,7 +131,12 @@ def build_dataset(
 
 @dataclass(frozen=True)
 class TrainingSchedule:
-    """How one model is trained (the paper: 5000 epochs of whole episodes, lr 1e-4, batch 20)."""
+    """How one model is trained (the paper: 5000 epochs of whole episodes, lr 1e-4, batch 20).
+
+    Two cores allow at most a hundred epochs of windows, so the learning rate is ten times
+    the paper's (see the deviations page): at 1e-4 the models had not left their first
+    plateau after 20 epochs, at 1e-3 the wiping loss falls below 0.005 in the same time.
+    """
 
     epochs: int
     window: int  #: model steps per training window
@@ -140,7 +145,7 @@ class TrainingSchedule:
     anchored: bool = True  #: one window per sequence starts at the beginning of the task
     input_noise: float = 0.1  #: std of the noise on the standardised follower inputs
     hidden: int = model_mod.DEFAULT_HIDDEN
-    lr: float = 1e-4
+    lr: float = 1e-3
     batch_size: int = 20
     seed: int = 0
 

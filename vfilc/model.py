@@ -81,6 +81,20 @@ OUTPUT_NAMES: tuple[str, ...] = tuple(
     for k in _QUANTITIES
     for j in LEARNED_JOINTS
 )
+#: Smallest standard deviation the normaliser assumes per quantity.  For the measured ones
+#: it is a few times the sensor noise: angles (rad; one encoder count is 1.5e-3),
+#: velocities (rad/s, the pseudo-differentiated counts) and torques (N·m, the observers'
+#: ripple); without it a joint that does not move in a task (J1 in wiping) turns its dither
+#: into the largest loss term.  The label is a command in Hz: its scale is at least 1 Hz,
+#: so that the commands beyond the demonstrated ones (2.0 Hz against 0.8-1.2 Hz in shaking)
+#: stay moderate inputs instead of six standard deviations out.
+STD_FLOOR: dict[str, float] = {"label": 1.0, "q": 0.01, "dq": 0.1, "tau": 0.05}
+
+
+def _floors(names: Sequence[str]) -> np.ndarray:
+    return np.array([STD_FLOOR.get(n.rsplit("_", 1)[-1], 0.0) for n in names])
+
+
 N_INPUTS: int = len(INPUT_NAMES)
 N_OUTPUTS: int = len(OUTPUT_NAMES)
 assert N_INPUTS == 22 and N_OUTPUTS == 42
@@ -138,8 +152,13 @@ class Normalizer:
             raise RuntimeError("Normalizer is not fitted; call fit() or from_state_dict() first")
         return self.mean, self.std
 
-    def fit(self, data: np.ndarray) -> Normalizer:
-        """Set mean and std from ``data[..., D]`` (all leading axes pooled); returns ``self``."""
+    def fit(self, data: np.ndarray, floor: Any = None) -> Normalizer:
+        """Set mean and std from ``data[..., D]`` (all leading axes pooled); returns ``self``.
+
+        ``floor`` (one value per feature) raises a small std to that value before the
+        ``min_std`` rule, so that a joint that barely moves (encoder dither of a few counts)
+        is not blown up into a unit-variance target of pure noise.
+        """
         a = np.asarray(data, dtype=np.float64)
         if a.ndim < 1 or a.shape[-1] == 0:
             raise ConfigError(f"Normalizer.fit needs data of shape (..., D), got {a.shape}")
@@ -150,6 +169,11 @@ class Normalizer:
             raise ConfigError("Normalizer.fit got non-finite values")
         self.mean = flat.mean(axis=0)
         std = flat.std(axis=0)
+        if floor is not None:
+            f = np.asarray(floor, dtype=np.float64).reshape(-1)
+            if f.shape != std.shape or not np.all(np.isfinite(f)) or np.any(f < 0):
+                raise ConfigError(f"Normalizer floor must be {std.shape[0]} values >= 0")
+            std = np.maximum(std, f)
         self.std = np.where(std < self.min_std, 1.0, std)
         return self
 
@@ -537,8 +561,8 @@ def train(
     ):
         raise ConfigError(f"input_noise must be a number >= 0, got {input_noise!r}")
 
-    in_norm = Normalizer().fit(np.concatenate(xs_raw))
-    out_norm = Normalizer().fit(np.concatenate(ys_raw))
+    in_norm = Normalizer().fit(np.concatenate(xs_raw), floor=_floors(INPUT_NAMES))
+    out_norm = Normalizer().fit(np.concatenate(ys_raw), floor=_floors(OUTPUT_NAMES))
     xs = [torch.from_numpy(in_norm.transform(a[:-1])).float() for a in xs_raw]
     ys = [torch.from_numpy(out_norm.transform(b[1:])).float() for b in ys_raw]
 
