@@ -262,6 +262,9 @@ def test_trial_spec_refuses_bad_input():
         TrialSpec("wiping", "vfilc", "h10cm", 1.0, "huge", 0, 3, 2, "m", 0)
     with pytest.raises(ConfigError, match="f_cmd"):
         TrialSpec("wiping", "vfilc", "h10cm", -1.0, "basic", 0, 3, 2, "m", 0)
+    for bad in (0.0, -3.0, float("nan"), "15"):
+        with pytest.raises(ConfigError, match="episode_s"):
+            TrialSpec("wiping", "vfilc", "h10cm", 1.0, "basic", 0, 3, 2, "m", 0, episode_s=bad)
 
 
 def test_protocol_follows_the_paper_counts():

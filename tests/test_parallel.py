@@ -275,3 +275,71 @@ def test_pin_worker_threads_without_threadpoolctl(monkeypatch):
     assert done == {"env": True, "threadpoolctl": False, "torch": True}
     assert all(os.environ[v] == "1" for v in par.THREAD_ENV_VARS)
     assert calls == [("intra", 1), ("inter", 1)]
+
+
+# --- real trials: the same table and trajectories on every executor ----------
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory) -> str:
+    """A small untrained LSTM saved as a model file: it drives the real follower somewhere
+    deterministic, which is all the executors must agree on."""
+    import numpy as np
+    import torch
+
+    from vfilc.model import N_INPUTS, N_OUTPUTS, Normalizer, VFILCNet, save_model
+
+    torch.manual_seed(5)
+    net = VFILCNet(hidden=16, num_layers=1)
+    in_norm = Normalizer(np.zeros(N_INPUTS), np.ones(N_INPUTS))
+    out_norm = Normalizer(np.zeros(N_OUTPUTS), np.full(N_OUTPUTS, 0.2))
+    path = tmp_path_factory.mktemp("model") / "tiny.pt"
+    save_model(path, net, in_norm, out_norm, {"task": "mixing"})
+    return str(path)
+
+
+@pytest.mark.slow
+def test_real_trials_agree_on_every_executor(tmp_path, tiny_model):
+    from vfilc.experiment import TrialSpec, run_trial
+
+    def specs(kind: str) -> list:
+        out_dir = tmp_path / kind
+        return [
+            TrialSpec(
+                "mixing",
+                method,
+                "salt",
+                f,
+                "basic",
+                trial,
+                2,
+                1,
+                tiny_model,
+                11 + trial,
+                trajectory_dir=str(out_dir),
+                episode_s=0.6,
+            )
+            for method, f, trial in (("vfilc", 0.5, 0), ("vfilc", 1.0, 1), ("non_vfil", 1.0, 0))
+        ]
+
+    kw = {"serial": {}, "process": {"workers": 2}, "dask": {"workers": 2, "address": LOCAL_DASK}}
+    tables, trajectories = {}, {}
+    for kind, options in kw.items():
+        with make_executor(**options) as executor:
+            tables[kind] = pd.concat(
+                run_sweep(run_trial, specs(kind), executor=executor, progress=False),
+                ignore_index=True,
+            )
+        trajectories[kind] = {
+            p.name: pd.read_parquet(p) for p in sorted((tmp_path / kind).glob("*.parquet"))
+        }
+    reference = tables["serial"]
+    assert len(reference) >= 3 and reference.seed.nunique() >= 3
+    assert len(trajectories["serial"]) == 6  # a trajectory and a step-time file per trial
+    moved = trajectories["serial"][specs("serial")[0].name + ".parquet"]
+    assert moved.filter(like="follower_j2_q").std().iloc[0] > 1e-4  # the arm really moved
+    for kind in ("process", "dask"):
+        pd.testing.assert_frame_equal(tables[kind], reference)
+        assert trajectories[kind].keys() == trajectories["serial"].keys()
+        for name, frame in trajectories[kind].items():
+            pd.testing.assert_frame_equal(frame, trajectories["serial"][name])

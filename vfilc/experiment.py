@@ -331,9 +331,13 @@ class TrialSpec:
     model_path: str
     seed: int
     trajectory_dir: str | None = None
+    episode_s: float = EPISODE_S  #: length of one iteration (the paper's 15 s)
 
     def __post_init__(self) -> None:
         spec = check_task(self.task)
+        e = self.episode_s
+        if isinstance(e, bool) or not isinstance(e, (int, float)) or not 0 < e < math.inf:
+            raise ConfigError(f"episode_s must be a length in seconds > 0, got {e!r}")
         check_method(self.method)
         if self.condition not in spec.conditions:
             raise ConfigError(
@@ -398,7 +402,9 @@ def run_trial(spec: TrialSpec, env: Any = None, predictor: Predictor | None = No
     def plant(f_ref: float, i: int, a: int) -> tuple[float | None, str]:
         seed = int(np.random.SeedSequence([spec.seed, i, a]).generate_state(1)[0])
         label = f_ref if spec.method == "vfilc" else spec.f_cmd
-        it = run_iteration(env, predictor, spec.method, f_ref, label, seed=seed)
+        it = run_iteration(
+            env, predictor, spec.method, f_ref, label, seed=seed, duration_s=spec.episode_s
+        )
         metrics[(i, a)] = {**it.metrics, "seed": seed}
         if spec.trajectory_dir is not None:
             t = pd.DataFrame(it.trajectory.astype(np.float32), columns=list(TRAJECTORY_COLUMNS))
