@@ -423,3 +423,32 @@ def test_input_noise_is_seeded_and_changes_training() -> None:
     assert a.losses == b.losses and a.losses != c.losses
     with pytest.raises(ConfigError, match="input_noise"):
         train(xs, ys, seed=3, input_noise=-1.0, **kw)
+
+
+def test_label_noise_shifts_whole_windows_and_is_seeded(monkeypatch) -> None:
+    import vfilc.model as model_mod
+
+    xs, ys = _sine_data()
+    seen: list[torch.Tensor] = []
+    forward = model_mod.VFILCNet.forward
+
+    def spy(self, x, state=None):
+        seen.append(x.detach().clone())
+        return forward(self, x, state)
+
+    kw = {"epochs": 1, "lr": 1e-3, "batch_size": 3, "window": 10, "progress": False, **SMALL}
+    monkeypatch.setattr(model_mod.VFILCNet, "forward", spy)
+    a = train(xs, ys, seed=3, label_noise=0.3, windows_per_sequence=2, **kw)
+    labels = torch.cat([x[..., 0] for x in seen])
+    seen.clear()
+    plain = train(xs, ys, seed=3, windows_per_sequence=2, **kw)
+    clean = torch.cat([x[..., 0] for x in seen])
+    monkeypatch.undo()
+    # each window's label is shifted by one draw, constant along the window
+    shift = labels - clean
+    assert torch.allclose(shift, shift[:, :1].expand_as(shift), atol=1e-6)
+    assert shift[:, 0].std() > 0.05 and not torch.allclose(shift, torch.zeros_like(shift))
+    b = train(xs, ys, seed=3, label_noise=0.3, windows_per_sequence=2, **kw)
+    assert a.losses == b.losses and a.losses != plain.losses
+    with pytest.raises(ConfigError, match="label_noise"):
+        train(xs, ys, seed=3, label_noise=-0.1, **kw)

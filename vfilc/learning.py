@@ -144,6 +144,7 @@ class TrainingSchedule:
     num_layers: int
     anchored: bool = True  #: one window per sequence starts at the beginning of the task
     input_noise: float = 0.1  #: std of the noise on the standardised follower inputs
+    label_noise: float = 0.25  #: std (Hz) of the per-window shift of the frequency label
     hidden: int = model_mod.DEFAULT_HIDDEN
     lr: float = 1e-3
     batch_size: int = 20
@@ -242,6 +243,7 @@ def train_task_model(
             windows_per_sequence=schedule.windows_per_sequence,
             anchored=schedule.anchored,
             input_noise=schedule.input_noise,
+            label_noise=schedule.label_noise,
             seed=schedule.seed,
             num_layers=schedule.num_layers,
             hidden=schedule.hidden,

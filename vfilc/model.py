@@ -81,14 +81,16 @@ OUTPUT_NAMES: tuple[str, ...] = tuple(
     for k in _QUANTITIES
     for j in LEARNED_JOINTS
 )
-#: Smallest standard deviation the normaliser assumes per quantity.  For the measured ones
-#: it is a few times the sensor noise: angles (rad; one encoder count is 1.5e-3),
-#: velocities (rad/s, the pseudo-differentiated counts) and torques (N·m, the observers'
-#: ripple); without it a joint that does not move in a task (J1 in wiping) turns its dither
-#: into the largest loss term.  The label is a command in Hz: its scale is at least 1 Hz,
-#: so that the commands beyond the demonstrated ones (2.0 Hz against 0.8-1.2 Hz in shaking)
-#: stay moderate inputs instead of six standard deviations out.
-STD_FLOOR: dict[str, float] = {"label": 1.0, "q": 0.01, "dq": 0.1, "tau": 0.05}
+#: Smallest standard deviation the normaliser assumes per quantity.  Angles (rad; one
+#: encoder count is 1.5e-3) and velocities (rad/s, the pseudo-differentiated counts) get a few
+#: times their sensor noise: without it a joint that does not move in a task (J1 in wiping)
+#: turns its dither into the largest loss term.  Torques get 0.25 N·m, more than the
+#: observers' ripple: a joint that only holds (J1 in shaking) reads torques a few tenths of a
+#: N·m off the demonstrations in an autonomous run, and at a smaller scale those offsets
+#: were many standard deviations and threw the model off its task.  The label is a command
+#: in Hz: its scale is at least 1 Hz, so that the commands beyond the demonstrated ones
+#: (2.0 Hz against 0.8-1.2 Hz in shaking) stay moderate inputs.
+STD_FLOOR: dict[str, float] = {"label": 1.0, "q": 0.01, "dq": 0.1, "tau": 0.25}
 
 
 def _floors(names: Sequence[str]) -> np.ndarray:
@@ -479,6 +481,7 @@ def train(
     windows_per_sequence: int | None = None,
     anchored: bool = False,
     input_noise: float = 0.0,
+    label_noise: float = 0.0,
     seed: int = 0,
     num_layers: int = DEFAULT_NUM_LAYERS,
     hidden: int = DEFAULT_HIDDEN,
@@ -502,7 +505,10 @@ def train(
     rest with a fresh state, as it must in an autonomous run.  Without ``window`` each
     episode is used whole (unequal lengths are padded and masked).  ``input_noise`` adds
     Gaussian noise of that standard deviation to the standardised follower inputs (not the
-    label), so that the model cannot simply copy its input forward.
+    label), so that the model cannot simply copy its input forward.  ``label_noise`` (Hz)
+    shifts the label of each training window by one Gaussian draw of that standard
+    deviation, so that the model's answer to the label varies smoothly and beyond the
+    demonstrated frequencies stays near what it learned at the nearest ones.
 
     Reproducibility: weights are initialised under ``torch.manual_seed(seed)`` (the caller's
     global torch RNG is left untouched) and the windows and order of epoch ``e`` come from
@@ -553,13 +559,14 @@ def train(
         raise ConfigError(f"resume must be True or False, got {resume!r}")
     if not isinstance(anchored, bool):
         raise ConfigError(f"anchored must be True or False, got {anchored!r}")
-    if (
-        isinstance(input_noise, bool)
-        or not isinstance(input_noise, numbers.Real)
-        or not math.isfinite(float(input_noise))
-        or input_noise < 0
-    ):
-        raise ConfigError(f"input_noise must be a number >= 0, got {input_noise!r}")
+    for name, value in (("input_noise", input_noise), ("label_noise", label_noise)):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, numbers.Real)
+            or not math.isfinite(float(value))
+            or value < 0
+        ):
+            raise ConfigError(f"{name} must be a number >= 0, got {value!r}")
 
     in_norm = Normalizer().fit(np.concatenate(xs_raw), floor=_floors(INPUT_NAMES))
     out_norm = Normalizer().fit(np.concatenate(ys_raw), floor=_floors(OUTPUT_NAMES))
@@ -579,6 +586,7 @@ def train(
         "windows_per_sequence": windows_per_sequence,
         "anchored": bool(anchored),
         "input_noise": float(input_noise),
+        "label_noise": float(label_noise),
         "seed": seed,
         "data": _fingerprint(xs_raw, ys_raw),
     }
@@ -648,6 +656,10 @@ def train(
                 n = torch.randn(x.shape, generator=noise_gen) * input_noise
                 n[..., 0] = 0.0
                 x = x + n
+            if label_noise:
+                shift = torch.randn((x.shape[0], 1), generator=noise_gen)
+                x = x.clone()
+                x[..., 0] += shift * float(label_noise / in_norm.std[0])
             pred, _ = net(x)
             if mask is None:
                 loss = torch.mean((pred - y) ** 2)
