@@ -116,6 +116,28 @@ def test_reset_draws_seeded_initial_state_noise() -> None:
     assert not np.allclose(env.data.qpos, a)
 
 
+def test_autonomous_runs_start_a_few_counts_off_home_and_demos_at_home() -> None:
+    from vfilc.config import HOME_POSTURE, START_JITTER_RAD
+
+    def start(env) -> np.ndarray:
+        arm = env.scene.follower
+        return np.array([env.data.qpos[a] for a in arm.qpos])
+
+    auto = tasks.make_task("wiping", "h10cm", mode="autonomous", seed=0)
+    starts = []
+    for seed in range(6):
+        auto.reset(seed)
+        starts.append(start(auto))
+    off = np.array(starts) - np.asarray(HOME_POSTURE)
+    assert np.all(np.abs(off) <= 2.5 * START_JITTER_RAD + 1e-12)
+    assert np.all(off[:, -1] == 0.0)  # the gripper always starts open
+    assert np.abs(off[:, :-1]).max() > 0.2 * START_JITTER_RAD  # and the arm really varies
+    auto.reset(2)
+    np.testing.assert_array_equal(start(auto), starts[2])  # seeded
+    demo = tasks.make_task("wiping", "h10cm", mode="demo", seed=4)
+    np.testing.assert_array_equal(start(demo), np.asarray(HOME_POSTURE))
+
+
 def test_planar_ik_matches_mujoco_kinematics() -> None:
     sc = robot.load_follower_scene(spacing=tasks.SPACING)
     hand = sc.model.body("follower_link7").id

@@ -289,6 +289,9 @@ OBSERVER_CUTOFF: tuple[float, ...] = (15.0, 15.0, 20.0, 20.0, 20.0, 20.0, 20.0)
 VELOCITY_CUTOFF: float = 50.0
 #: Home posture of the learned joints (rad): the hand above the table in front of the base.
 HOME_POSTURE: tuple[float, ...] = (0.0, -0.3, -1.5, 0.0, -1.0, 0.0, 0.3)
+#: Std of the follower's starting angles around home in an autonomous run (rad, clipped at
+#: 2.5 std): repetitions of a real arm never start from the same encoder counts.
+START_JITTER_RAD: float = 0.005
 
 
 # --- tasks (issue 4) ---

@@ -18,6 +18,7 @@ from vfilc.config import (
     HOME_POSTURE,
     LEARNED_JOINTS,
     MIN_MOTION_RAD,
+    START_JITTER_RAD,
     TASKS,
     ConfigError,
     TaskSpec,
@@ -304,6 +305,12 @@ class TaskEnv:
         for arm in (self.scene.leader, self.scene.follower):
             if arm is not None:
                 set_posture(m, d, arm, HOME_POSTURE)
+        if self.mode == "autonomous":
+            # the arm never starts exactly where it did before: a few encoder counts off
+            prng = np.random.default_rng([self.seed, 5])
+            start = np.asarray(HOME_POSTURE) + _jitter(prng, START_JITTER_RAD, len(HOME_POSTURE))
+            start[-1] = HOME_POSTURE[-1]  # the gripper starts open, as always
+            set_posture(m, d, self.scene.follower, tuple(start))
         rng = np.random.default_rng([self.seed, 4])
         self._place(rng, off)
         mujoco.mj_forward(m, d)
