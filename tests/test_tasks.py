@@ -91,19 +91,22 @@ def test_every_condition_builds_in_both_modes(task: str) -> None:
         auto = tasks.make_task(task, cond, mode="autonomous")
         assert demo.scene.leader is not None and auto.scene.leader is None
         assert demo.task == task and demo.condition == cond and demo.spec is TASKS[task]
-        # the follower and its objects stand at the same place in both modes
-        for env in (demo, auto):
-            assert np.allclose(
-                robot.true_angles(env.data, env.scene.follower), HOME_POSTURE, atol=1e-12
-            )
+        # the follower starts at home (a few counts off in an autonomous run) and the
+        # objects stand at the same place in both modes
+        home = np.asarray(HOME_POSTURE)
+        assert np.allclose(robot.true_angles(demo.data, demo.scene.follower), home, atol=1e-12)
+        assert np.allclose(robot.true_angles(auto.data, auto.scene.follower), home, atol=0.02)
         names = [
             mujoco.mj_id2name(auto.model, mujoco.mjtObj.mjOBJ_BODY, b)
             for b in range(1, auto.model.nbody)
         ]
+        names = [n for n in names if not n.startswith("follower")]
+        assert names  # the task's objects
+        hung = {"eraser", "eraser_sole", "pestle"}  # hang from the hand: they share its offset
         for name in names:
-            assert np.allclose(
-                auto.data.xpos[auto.model.body(name).id], demo.data.xpos[demo.model.body(name).id]
-            )
+            a = auto.data.xpos[auto.model.body(name).id]
+            d = demo.data.xpos[demo.model.body(name).id]
+            assert np.allclose(a, d, atol=3e-3 if name in hung else 1e-12), name
         assert set(demo.metrics()) == set(tasks.METRICS[task])
 
 
