@@ -118,3 +118,44 @@ def test_every_sequence_begins_with_the_same_rest():
     for x, y in zip(ins, outs, strict=True):
         assert np.all(x[:WARMUP_STEPS] == x[WARMUP_STEPS])
         assert np.all(y[:WARMUP_STEPS] == y[WARMUP_STEPS])
+
+
+def test_sequence_replay_returns_the_recorded_next_samples():
+    outs = np.arange(5 * 42, dtype=float).reshape(5, 42)
+    replay = learning.SequenceReplay(outs)
+    got = [replay.step(np.zeros(22))[0] for _ in range(6)]
+    assert got == [42.0, 84.0, 126.0, 168.0, 168.0, 168.0]  # then holds the last sample
+    replay.reset()
+    assert replay.step(np.zeros(22))[0] == 42.0
+    with pytest.raises(ConfigError, match="SequenceReplay"):
+        learning.SequenceReplay(np.zeros((1, 42)))
+
+
+def test_replay_picks_the_base_frequency_demo_and_refuses_what_is_missing(tmp_path, monkeypatch):
+    from vfilc import experiment
+
+    monkeypatch.setattr(learning, "DATA_DIR", tmp_path)
+    d = tmp_path / "demos" / "mixing"
+    d.mkdir(parents=True)
+    rows = []
+    for f in (0.4, 0.5):
+        demo_id = f"mixing_salt_f{f:.2f}_r0"
+        fake_demo(f).to_parquet(d / f"{demo_id}.parquet")
+        rows.append({"demo_id": demo_id, "frequency_hz": f, "success": True})
+    pd.DataFrame(rows).to_parquet(d / "index.parquet")
+    seen = {}
+
+    def fake_run(env, predictor, method, f_ref, label, *, seed):
+        seen.update(condition=env.condition, first=predictor.outputs[WARMUP_STEPS + 1].copy())
+        seen.update(method=method, f_ref=f_ref, label=label)
+        return "ran"
+
+    monkeypatch.setattr(experiment, "run_iteration", fake_run)
+    assert learning.replay_demonstration("mixing", "salt_sugar", 1.0) == "ran"
+    _, outs = learning.sequences_from_demo(fake_demo(0.5), 0.5, "vfilc", 0.5)
+    np.testing.assert_array_equal(seen["first"], outs[0][WARMUP_STEPS + 1])
+    assert seen["condition"] == "salt_sugar" and seen["label"] == 1.0 and seen["f_ref"] == 1.0
+    with pytest.raises(ConfigError, match="at 0.6 Hz"):
+        learning.replay_demonstration("mixing", "salt", 1.0, f_demo=0.6)
+    with pytest.raises(ConfigError, match="condition"):
+        learning.replay_demonstration("mixing", "h10cm", 1.0)
