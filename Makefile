@@ -53,6 +53,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_closed_loop.py
 	$(BIN)/python benchmarks/bench_bilateral.py
 	$(BIN)/python benchmarks/bench_model_step.py
+	$(BIN)/python benchmarks/profile_iteration.py wiping
 
 lab: $(STAMP)
 	$(BIN)/jupyter lab --notebook-dir=notebooks
