@@ -428,12 +428,7 @@ def run_trial(spec: TrialSpec, env: Any = None, predictor: Predictor | None = No
             "ki": gains.ki if spec.method == "vfilc" else math.nan,
             "kd": gains.kd if spec.method == "vfilc" else math.nan,
             "trial": spec.trial,
-            "attempt": at.attempt,
-            "iteration": at.iteration,
-            "f_ref": at.f_ref,
-            "f_res": at.f_res,
-            "success": at.success,
-            "failure": at.failure,
+            **at.row(),
             "seed": int(m["seed"]),
             "complete": False,
         }

@@ -134,6 +134,17 @@ class Attempt:
     success: bool
     failure: str  #: empty when it succeeded
 
+    def row(self) -> dict[str, object]:
+        """The attempt's columns of a tidy results table, in the table's order."""
+        return {
+            "attempt": self.attempt,
+            "iteration": self.iteration,
+            "f_ref": self.f_ref,
+            "f_res": self.f_res,
+            "success": self.success,
+            "failure": self.failure,
+        }
+
 
 #: A plant maps (f_ref, iteration, attempt) to (f_res or None, failure reason).
 Plant = Callable[[float, int, int], tuple[float | None, str]]

@@ -86,12 +86,7 @@ def attempt_rows(
             "ki": g.ki,
             "kd": g.kd,
             "trial": trial,
-            "attempt": at.attempt,
-            "iteration": at.iteration,
-            "f_ref": at.f_ref,
-            "f_res": at.f_res,
-            "success": at.success,
-            "failure": at.failure,
+            **at.row(),
             "seed": seed,
         }
         for at in attempts
