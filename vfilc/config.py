@@ -33,6 +33,7 @@ __all__ = [
     "PROFILES",
     "check_task",
     "check_frequency",
+    "check_duration",
     "check_gains",
     "check_profile",
     "check_positive_int",
@@ -73,6 +74,16 @@ def check_frequency(value: object, name: str = "frequency") -> float:
     if not math.isfinite(f) or f <= 0.0:
         raise ConfigError(f"{name} must be a finite frequency > 0 Hz, got {value!r}")
     return f
+
+
+def check_duration(value: object, name: str = "duration_s") -> float:
+    """Return ``value`` as a float if it is a finite, positive length of time in seconds."""
+    if not _is_real(value):
+        raise ConfigError(f"{name} must be a number of seconds, got {value!r}")
+    d = float(value)  # type: ignore[arg-type]
+    if not (math.isfinite(d) and d > 0.0):
+        raise ConfigError(f"{name} must be a finite duration > 0 s, got {value!r}")
+    return d
 
 
 def check_positive_int(value: object, name: str) -> int:

@@ -51,6 +51,7 @@ from vfilc.config import (
     TASKS,
     ConfigError,
     Profile,
+    check_duration,
     check_frequency,
     check_profile,
     check_seed,
@@ -163,15 +164,6 @@ def task_operator(frequency: float, seed: int, trajectory: TaskTrajectory) -> Op
     return dataclasses.replace(op, stiffness=tuple(k), damping=tuple(b))
 
 
-def _check_duration(duration_s: object) -> float:
-    if not (isinstance(duration_s, int | float) and not isinstance(duration_s, bool)):
-        raise ConfigError(f"duration_s must be a number of seconds, got {duration_s!r}")
-    d = float(duration_s)
-    if not (math.isfinite(d) and d > 0.0):
-        raise ConfigError(f"duration_s must be a finite duration > 0 s, got {duration_s!r}")
-    return d
-
-
 def run_demo(
     task: str,
     condition: str,
@@ -194,7 +186,7 @@ def run_demo(
     check_condition(task, condition)
     f = check_frequency(frequency)
     seed = check_seed(seed)
-    duration = _check_duration(duration_s)
+    duration = check_duration(duration_s)
     env = make_task(task, condition, mode="demo", seed=seed)
     env.reset(seed, object_offset=object_offset)
     traj = env.operator_trajectory(f, seed, amplitude=amplitude)

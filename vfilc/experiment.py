@@ -34,6 +34,7 @@ from .config import (
     WARMUP_STEPS,
     ConfigError,
     Profile,
+    check_duration,
     check_frequency,
     check_gains,
     check_positive_int,
@@ -153,7 +154,7 @@ class ModelLeader:
         self.f_ref = check_frequency(self.f_ref, "f_ref")
         self.f0 = check_frequency(self.f0, "f0")
         self.label = check_frequency(self.label, "label")
-        duration = check_frequency(self.duration_s, "duration_s")
+        duration = check_duration(self.duration_s, "duration_s")
         self.step_hz = sampling_hz(self.method, self.f_ref, self.f0, self.model_hz)
         n_ticks = int(round(duration * self.hz))
         self.step_ticks = model_step_ticks(self.step_hz, n_ticks, self.hz)
@@ -335,9 +336,7 @@ class TrialSpec:
 
     def __post_init__(self) -> None:
         spec = check_task(self.task)
-        e = self.episode_s
-        if isinstance(e, bool) or not isinstance(e, (int, float)) or not 0 < e < math.inf:
-            raise ConfigError(f"episode_s must be a length in seconds > 0, got {e!r}")
+        check_duration(self.episode_s, "episode_s")
         check_method(self.method)
         if self.condition not in spec.conditions:
             raise ConfigError(
