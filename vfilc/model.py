@@ -658,7 +658,7 @@ def train(
                 x = x + n
             if label_noise:
                 shift = torch.randn((x.shape[0], 1), generator=noise_gen)
-                x = x.clone()
+                # in place: x is the batch's own tensor (_make_batch stacks anew)
                 x[..., 0] += shift * float(label_noise / in_norm.std[0])
             pred, _ = net(x)
             if mask is None:
