@@ -31,12 +31,17 @@ setup: $(STAMP)
 system-deps:
 	bash .ci/system-deps
 
-$(STAMP): requirements.txt pyproject.toml
+# the kernel's environment carries vfilc.determinism's pins (a notebook may import numpy first)
+PINS = $(BIN)/python -c "from vfilc.determinism import main; main(['--env'])"
+KERNEL_DIR := $(VENV)/share/jupyter/kernels/vfilc
+
+$(STAMP): requirements.txt pyproject.toml vfilc/determinism.py
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -r requirements.txt
 	$(BIN)/python -m pip install --quiet --no-deps -e .
 	$(BIN)/python -m ipykernel install --sys-prefix --name vfilc --display-name "vfilc (.venv)"
+	$(BIN)/python -c "from vfilc.determinism import main; main(['--kernel-spec', '$(KERNEL_DIR)'])"
 	@touch $@
 
 reproduce: $(STAMP)
@@ -56,18 +61,19 @@ test: lint
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_closed_loop.py
-	$(BIN)/python benchmarks/bench_bilateral.py
-	$(BIN)/python benchmarks/bench_protocol.py
-	$(BIN)/python benchmarks/profile_iteration.py wiping
-	$(BIN)/python benchmarks/bench_video.py
+	env $$($(PINS)) $(BIN)/python benchmarks/bench_closed_loop.py
+	env $$($(PINS)) $(BIN)/python benchmarks/bench_bilateral.py
+	env $$($(PINS)) $(BIN)/python benchmarks/bench_protocol.py
+	env $$($(PINS)) $(BIN)/python benchmarks/profile_iteration.py wiping
+	env $$($(PINS)) $(BIN)/python benchmarks/bench_video.py
+	$(BIN)/python benchmarks/bench_determinism.py
 
 # JupyterLab refuses to run as root (as in a container) unless told --allow-root; the flag is
 # added only then, so that a normal user keeps the server's guard against running as root.
 LAB_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root,)
 
 lab: $(STAMP)
-	$(BIN)/jupyter lab --notebook-dir=notebooks $(LAB_ROOT) $(LAB_ARGS)
+	env $$($(PINS)) $(BIN)/jupyter lab --notebook-dir=notebooks $(LAB_ROOT) $(LAB_ARGS)
 
 strip: $(STAMP)
 	$(BIN)/nbstripout --keep-id notebooks/*.ipynb

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -65,7 +66,7 @@ def test_every_paper_row_has_a_rule_and_is_labelled():
 
 
 def test_wiping_rows_by_hand():
-    out = compare({"wiping": wiping_table()}).set_index("metric")
+    out = compare({"wiping": wiping_table()}, n_boot=0).set_index("metric")
     w = out[out.task == "wiping"]
     assert w.loc["mean abs frequency error iteration 1", "ours"] == pytest.approx(0.14)
     assert w.loc["mean abs frequency error iteration 10", "ours"] == pytest.approx(0.02)
@@ -113,7 +114,7 @@ def test_spillage_rows_by_hand():
             row("non_vfil", 1.0, 0, 1, 0, 0.6, condition="salt_sugar", spill=4.0),
         ]
     ).assign(task="mixing")
-    out = compare({"mixing": t})
+    out = compare({"mixing": t}, n_boot=0)
     m = out[out.task == "mixing"].set_index("metric")["ours"]
     # no mortar was knocked down: that row is not applicable
     assert math.isnan(m["max cumulative spillage per trial (one knock-down outlier)"])
@@ -121,7 +122,7 @@ def test_spillage_rows_by_hand():
     assert m["max spillage per trial"] == pytest.approx(4.0)
     assert m["mean abs frequency error"] == pytest.approx(0.4)
     t.loc[1, "failure"] = "mortar_knocked_over"
-    m = compare({"mixing": t})
+    m = compare({"mixing": t}, n_boot=0)
     m = m[m.task == "mixing"].set_index("metric")["ours"]
     assert m["max cumulative spillage per trial (one knock-down outlier)"] == pytest.approx(23.0)
 
@@ -135,7 +136,7 @@ def test_reductions_are_paired_per_trial_at_the_protocols_last_iteration():
         row("vfilc", 1.4, 1, 2, 0, None, failure="speed_limit"),
     ]
     t = pd.DataFrame(rows).assign(n_iterations=3)
-    w = compare({"wiping": t}).set_index("metric")
+    w = compare({"wiping": t}, n_boot=0).set_index("metric")
     w = w[w.task == "wiping"]
     # iteration 1 of trial 0 alone against its iteration 3: 0.2 -> 0.02
     assert w.loc["error reduction iteration 1 to 10", "ours"] == pytest.approx(90.0)
@@ -143,3 +144,62 @@ def test_reductions_are_paired_per_trial_at_the_protocols_last_iteration():
     # the unpaired errors: iteration 1 over both trials, iteration 3 over the one
     assert w.loc["mean abs frequency error iteration 1", "ours"] == pytest.approx(0.3)
     assert w.loc["mean abs frequency error iteration 10", "ours"] == pytest.approx(0.02)
+
+
+def _trials(errors_first, errors_last):
+    """A wiping table: trial k at 1.4 Hz, basic gains, with the given |error| at it. 1 and 2."""
+    rows = []
+    for k, (e1, e2) in enumerate(zip(errors_first, errors_last, strict=True)):
+        for it, e in ((1, e1), (2, e2)):
+            rows.append(
+                {
+                    "method": "vfilc",
+                    "condition": "h15cm",
+                    "f_cmd": 1.4,
+                    "gain_set": "basic",
+                    "trial": k,
+                    "iteration": it,
+                    "attempt": 0,
+                    "n_iterations": 2,
+                    "f_res": 1.4 - e,
+                    "success": True,
+                    "failure": "",
+                }  # fmt: skip
+            )
+    return pd.DataFrame(rows)
+
+
+def test_bootstrap_interval_of_a_paired_reduction():
+    """Trials that all halve their error: every draw gives 50 %, so the interval is [50, 50];
+    trials that differ give an interval around the value, the same for the same seed."""
+    key = "error reduction iteration 1 to 10"
+
+    def row(table):
+        out = compare({"wiping": table}, n_boot=100)
+        return out[(out.task == "wiping") & (out.metric == key)].iloc[0]
+
+    r = row(_trials([0.2, 0.4, 0.1], [0.1, 0.2, 0.05]))
+    assert r["ours"] == pytest.approx(50.0)
+    assert r["ci_low"] == pytest.approx(50.0) and r["ci_high"] == pytest.approx(50.0)
+    table = _trials([0.2, 0.2, 0.2, 0.2], [0.02, 0.1, 0.18, 0.3])
+    a, b = row(table), row(table)
+    assert a["ours"] == pytest.approx(100 * (1 - 0.15 / 0.2))
+    assert a["ci_low"] < a["ours"] < a["ci_high"]
+    # the extremes: all four draws the best trial (90 %) or the worst (-50 %)
+    assert -50.0 <= a["ci_low"] and a["ci_high"] <= 90.0
+    assert (a["ci_low"], a["ci_high"]) == (b["ci_low"], b["ci_high"])
+
+
+def test_bootstrap_keeps_each_trials_attempts_together():
+    from vfilc.paper import bootstrap_tables
+
+    table = _trials([0.2, 0.4, 0.1], [0.1, 0.2, 0.05])
+    for draw in bootstrap_tables({"wiping": table}, 20):
+        d = draw["wiping"]
+        assert len(d) == len(table)
+        per = d.groupby("trial")["iteration"].apply(sorted)
+        assert all(v == [1, 2] for v in per)  # a drawn trial brings both its iterations
+        # and its own pair of errors: the ratio last/first is 0.5 in every trial
+        e = (d.f_cmd - d.f_res).abs()
+        ratio = e[d.iteration == 2].to_numpy() / e[d.iteration == 1].to_numpy()
+        assert np.allclose(ratio, 0.5)

@@ -2,6 +2,7 @@
 
 One module per concept of the paper:
 
+- :mod:`vfilc.determinism` the CPU-dependent library choices, pinned (imported first)
 - :mod:`vfilc.config`    every experiment parameter, validated in one place
 - :mod:`vfilc.ilc`       the PID-type iterative learning control of equation 1
 - :mod:`vfilc.frequency` the real motion frequency from peak intervals
@@ -25,5 +26,10 @@ One module per concept of the paper:
 - :mod:`vfilc.video`     rollout videos from saved states, and their checks in the book
 - :mod:`vfilc.reproduce` notebooks through papermill, then the book
 """
+
+from . import determinism as _determinism
+
+# before numpy, torch or numba load: their kernels are pinned to what every AVX2 CPU runs
+_determinism.pin()
 
 __version__ = "0.1.0"

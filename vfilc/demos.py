@@ -38,7 +38,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from vfilc import config
+from vfilc import config, determinism
 from vfilc.cache import atomic_write
 from vfilc.config import (
     CONTROL_HZ,
@@ -188,6 +188,7 @@ def run_demo(
     every control tick (e.g. to render); ``record_states`` keeps the scene's states at the
     videos' frame rate (``DemoRun.states``).  Every argument is checked before the run.
     """
+    determinism.check()
     check_task(task)
     check_condition(task, condition)
     f = check_frequency(frequency)

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from vfilc import determinism
+
 from .config import (
     CONTROL_HZ,
     DATA_DIR,
@@ -321,6 +323,7 @@ def run_iteration(
     reference changes after every motion cycle (:class:`CycleFeedback`); with
     ``record_states`` the scene's state is kept at the videos' frame rate.
     """
+    determinism.check()
     method = check_method(method)
     spec = env.spec
     env.reset(seed)

@@ -34,6 +34,8 @@ import numpy as np
 import pandas as pd
 import torch
 
+from vfilc import determinism
+
 from . import model as model_mod
 from . import vfil as vfil_mod
 from .cache import Store, describe_reuse
@@ -254,6 +256,7 @@ def fit(
     :func:`vfilc.model.train`.  Windows longer than the shortest sequence are shortened to
     it; on the CPU torch runs on one thread, so the weights are bit-for-bit the same
     wherever it runs."""
+    determinism.check()
     window = schedule.window
     if window is not None:
         window = min(window, min(len(a) for a in ins) - 1)

@@ -813,39 +813,51 @@ def train(
 
 
 @numba.njit(cache=True)
-def _lstm_step(buf, c, w0, w_rest, b, fc_w, fc_b, out, H, L):  # pragma: no cover - compiled
+def _lstm_step(buf, c, w0, w_rest, b, fc_w, fc_b, out, g, H, L):  # pragma: no cover - compiled
     """One step of a stacked LSTM and its FC layer for ``B`` lockstep rows.
 
     ``buf[:, :22]`` holds the inputs, ``buf[:, 22 + l H : 22 + (l + 1) H]`` layer ``l``'s
     hidden state, updated in place (so layer ``l`` reads ``[h_{l-1}, h_l]`` as one slice);
-    ``c`` the cell states.  Weights are pre-transposed, gate rows reordered to [i, f, o, g]
-    and the sigmoid rows halved: ``sigmoid(z) = (1 + tanh(z / 2)) / 2``.
+    ``c`` the cell states, ``g`` (B, 4H) scratch for the gates.  Weights are pre-transposed,
+    gate rows reordered to [i, f, o, g] and the sigmoid rows halved:
+    ``sigmoid(z) = (1 + tanh(z / 2)) / 2``.
+
+    The products are explicit loops, not BLAS: every gate sums bias, then input by input in
+    one fixed order, so the step gives the same bits on every CPU (``vfilc.determinism``);
+    the inner loop runs over the gates, which the compiler vectorises without reordering.
     """
     n_in = buf.shape[1] - L * H
     rows = buf.shape[0]
+    G = 4 * H
     for layer in range(L):
         lo = 0 if layer == 0 else n_in + (layer - 1) * H
-        xh = np.ascontiguousarray(buf[:, lo : n_in + (layer + 1) * H])
-        if layer == 0:
-            g = np.dot(xh, w0)
-        else:
-            g = np.dot(xh, w_rest[layer - 1])
+        hi = n_in + (layer + 1) * H
+        w = w0 if layer == 0 else w_rest[layer - 1]
+        for r in range(rows):
+            for j in range(G):
+                g[r, j] = b[layer, j]
+            for k in range(hi - lo):
+                xk = buf[r, lo + k]
+                for j in range(G):
+                    g[r, j] += xk * w[k, j]
         h0 = n_in + layer * H
         for r in range(rows):
             for j in range(H):
-                i_g = 0.5 + 0.5 * math.tanh(g[r, j] + b[layer, j])
-                f_g = 0.5 + 0.5 * math.tanh(g[r, H + j] + b[layer, H + j])
-                o_g = 0.5 + 0.5 * math.tanh(g[r, 2 * H + j] + b[layer, 2 * H + j])
-                c_new = f_g * c[layer, r, j] + i_g * math.tanh(
-                    g[r, 3 * H + j] + b[layer, 3 * H + j]
-                )
+                i_g = 0.5 + 0.5 * math.tanh(g[r, j])
+                f_g = 0.5 + 0.5 * math.tanh(g[r, H + j])
+                o_g = 0.5 + 0.5 * math.tanh(g[r, 2 * H + j])
+                c_new = f_g * c[layer, r, j] + i_g * math.tanh(g[r, 3 * H + j])
                 c[layer, r, j] = c_new
                 buf[r, h0 + j] = o_g * math.tanh(c_new)
-    h_last = np.ascontiguousarray(buf[:, n_in + (L - 1) * H :])
-    y = np.dot(h_last, fc_w)
+    top = n_in + (L - 1) * H
+    n_out = fc_w.shape[1]
     for r in range(rows):
-        for k in range(y.shape[1]):
-            out[r, k] = y[r, k] + fc_b[k]
+        for k in range(n_out):
+            out[r, k] = fc_b[k]
+        for i in range(H):
+            hi_ = buf[r, top + i]
+            for k in range(n_out):
+                out[r, k] += hi_ * fc_w[i, k]
 
 
 class StepPredictor:
@@ -856,7 +868,8 @@ class StepPredictor:
     running ``out_norm.inverse(net(in_norm.transform(x)))`` on the sequence so far.
 
     The arithmetic is PyTorch's LSTM (gate order i, f, g, o; ``b_ih + b_hh``), compiled
-    (:func:`_lstm_step`: one BLAS product per layer and the gates in one pass), in ``dtype``
+    (:func:`_lstm_step`: explicit loops in one fixed order, no BLAS, the gates in one pass),
+    in ``dtype``
     (float32 by default, the precision the model was trained in: the weight matrices then fit
     the cache and a step of the 2-layer model costs a fifth of the float64 one), with
     precomputation for speed: the input standardisation is folded into the first layer's
@@ -909,7 +922,8 @@ class StepPredictor:
             b = arr(getattr(lstm, f"bias_ih_l{layer}")) + arr(getattr(lstm, f"bias_hh_l{layer}"))
             if layer == 0:  # W (x - m) / s = (W / s) x - (W / s) m
                 w_ih = w_ih / in_std
-                b = b - w_ih @ in_mean
+                # exactly rounded sums, not BLAS: the same bits on every CPU
+                b = b - np.array([math.fsum(row * in_mean) for row in w_ih])
             w = np.concatenate([w_ih, w_hh], axis=1)[perm] * scale[:, None]
             self._wt.append(np.ascontiguousarray(w.T, dtype=dtype))  # (n_in + H, 4H): xh @ wt
             self._b.append((b[perm] * scale).astype(dtype))
@@ -935,10 +949,11 @@ class StepPredictor:
         self._x = self._buf[:, :N_INPUTS]
         self._c = np.zeros((L, B, H), dtype=dt)
         self._out = np.empty((B, N_OUTPUTS), dtype=dt)
+        self._g = np.empty((B, 4 * H), dtype=dt)
 
     def _advance(self) -> np.ndarray:
         _lstm_step(self._buf, self._c, self._wt[0], self._w_rest, self._b_all, self._fc_wt,
-                   self._fc_b, self._out, self.hidden, self.num_layers)  # fmt: skip
+                   self._fc_b, self._out, self._g, self.hidden, self.num_layers)  # fmt: skip
         return self._out
 
     def step(self, x: np.ndarray) -> np.ndarray:

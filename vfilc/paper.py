@@ -12,6 +12,12 @@ the trials reached them, how many attempts.  Two rules keep the comparison hones
 - a row our runs cannot produce is *not applicable*, with the reason, not a number: a count
   "before 400 successes" when we did not reach the paper's number of successes, a knock-down
   outlier when no mortar was knocked down.
+
+Each of our numbers carries a 95 % bootstrap interval over trials (:func:`bootstrap_tables`):
+the trials of every setting (task, method, condition, command, gain set) are drawn with
+replacement, each with all its attempts, and the number is computed again on the draw; a
+reduction from iteration 1 stays paired, since a trial's first and last iterations are drawn
+together.  The draws come from a fixed seed, so the interval is as reproducible as the number.
 """
 
 from __future__ import annotations
@@ -30,8 +36,15 @@ __all__ = [
     "compare",
     "abs_error_by_iteration",
     "against_baseline",
+    "bootstrap_tables",
+    "results_table",
     "Ours",
+    "N_BOOT",
 ]
+
+#: bootstrap draws behind every interval (``compare(n_boot=...)``), and their seed
+N_BOOT: int = 400
+_BOOT_SEED: int = 20260
 
 PAPER_CSV: Path = Path(__file__).resolve().parent / "assets" / "paper" / "paper_results.csv"
 _TRIAL = ["condition", "f_cmd", "gain_set", "trial"]
@@ -356,21 +369,124 @@ def _total(tables: Mapping[str, pd.DataFrame]) -> Ours:
     return Ours(float(n), f"over the {len(tables)} tasks' VFILC trials we ran")
 
 
-def compare(tables: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
+_SETTING = ["method", "condition", "f_cmd", "gain_set"]
+#: the columns the rules read (a draw copies only these)
+_USED = [*_SETTING, "trial", "iteration", "attempt", "n_iterations", "f_res", "success",
+         "failure", "spillage_g"]  # fmt: skip
+
+
+def bootstrap_tables(
+    tables: Mapping[str, pd.DataFrame], n_boot: int, seed: int = _BOOT_SEED
+) -> list[dict[str, pd.DataFrame]]:
+    """``n_boot`` resamplings of ``tables`` over trials, drawn within each setting.
+
+    A trial (its every attempt) is the unit: each setting's ``n`` trials are replaced by
+    ``n`` drawn with replacement, renumbered ``0..n-1`` so that a trial drawn twice counts
+    twice.  Deterministic for a given ``seed`` (numpy's PCG64: integers only).
+    """
+    rng = np.random.default_rng(seed)
+    tables = {task: t[[c for c in _USED if c in t]] for task, t in tables.items()}
+    # per task: per setting, per trial, the row positions of the trial's attempts
+    groups: dict[str, list[list[np.ndarray]]] = {}
+    for task, t in tables.items():
+        t = t.reset_index(drop=True)
+        settings = []
+        for _, s in t.groupby(_SETTING, sort=True, dropna=False) if len(t) else []:
+            trials = s.groupby("trial", sort=True).indices  # trial -> positions within s
+            settings.append([np.asarray(s.index[ix]) for _, ix in sorted(trials.items())])
+        groups[task] = settings
+    out = []
+    for _ in range(n_boot):
+        draw = {}
+        for task, t in tables.items():
+            parts, labels = [], []
+            for trials in groups[task]:
+                pick = rng.integers(0, len(trials), size=len(trials))
+                for new, k in enumerate(pick):
+                    parts.append(trials[k])
+                    labels.append(np.full(len(trials[k]), new))
+            if not parts:
+                draw[task] = t
+                continue
+            rows = np.concatenate(parts)
+            d = t.reset_index(drop=True).iloc[rows].copy()
+            d["trial"] = np.concatenate(labels)
+            draw[task] = d.reset_index(drop=True)
+        out.append(draw)
+    return out
+
+
+def _interval(values: list[float]) -> tuple[float, float]:
+    v = np.asarray([x for x in values if math.isfinite(x)], dtype=float)
+    if len(v) < max(20, len(values) // 2):  # mostly not computable on a draw: no interval
+        return math.nan, math.nan
+    lo, hi = np.percentile(v, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def compare(tables: Mapping[str, pd.DataFrame], n_boot: int = N_BOOT) -> pd.DataFrame:
     """Every row of the paper's results with ``ours`` computed from ``tables`` (task ->
-    table) and ``basis``: what ours rests on, or why it is not applicable."""
+    table), its 95 % bootstrap interval over trials (``ci_low``, ``ci_high``; NaN where a
+    draw cannot compute it, and ``n_boot=0`` skips them) and ``basis``: what ours rests on,
+    or why it is not applicable."""
     paper = paper_results()
-    ours, basis = [], []
+    draws = bootstrap_tables(tables, n_boot) if n_boot else []
+    ours, basis, lows, highs = [], [], [], []
     for row in paper.itertuples():
         rule = _RULES.get((row.task, row.setting, row.metric))
         if rule is None:
             ours.append(math.nan)
             basis.append("no rule")
+            lows.append(math.nan)
+            highs.append(math.nan)
             continue
         o = rule(tables)
         ours.append(o.value)
         basis.append(o.basis)
+        lo, hi = (
+            _interval([rule(d).value for d in draws])
+            if draws and math.isfinite(o.value)
+            else (math.nan, math.nan)
+        )
+        lows.append(lo)
+        highs.append(hi)
     out = paper.rename(columns={"value": "paper"}).copy()
     out.insert(out.columns.get_loc("paper") + 1, "ours", ours)
+    out["ci_low"] = lows
+    out["ci_high"] = highs
     out["basis"] = basis
     return out
+
+
+def _fmt(v: float, unit: str) -> str:
+    if not math.isfinite(v):
+        return "n/a"
+    return f"{v:.0f} %" if unit == "%" else f"{v:.3g} {unit}"
+
+
+def _with_interval(v: float, lo: float, hi: float, unit: str) -> str:
+    if not math.isfinite(v):
+        return "n/a"
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return _fmt(v, unit)
+    if unit == "%":
+        return f"{v:.0f} % [{lo:.0f}, {hi:.0f}]"
+    return f"{v:.3g} [{lo:.3g}, {hi:.3g}] {unit}"
+
+
+def results_table(head: pd.DataFrame) -> str:
+    """Rows of :func:`compare` as the Markdown headline table: the paper's number, ours
+    with its 95 % interval in brackets, and what ours rests on (the summary chapter's and
+    the README's table, so that the two cannot drift apart)."""
+    rows = [
+        "| task | setting | quantity | paper | ours [95 % interval] | ours rests on |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in head.itertuples():
+        lo = getattr(r, "ci_low", math.nan)
+        hi = getattr(r, "ci_high", math.nan)
+        rows.append(
+            f"| {r.task} | {r.setting} | {r.metric} | {_fmt(r.paper, r.unit)} | "
+            f"{_with_interval(r.ours, lo, hi, r.unit)} | {r.basis} |"
+        )
+    return "\n".join(rows) + "\n"

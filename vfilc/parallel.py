@@ -103,6 +103,9 @@ def pin_worker_threads() -> dict[str, Any]:
     installed, and calls ``torch.set_num_threads(1)`` if torch is loaded
     (torch loaded later reads ``OMP_NUM_THREADS``).  Returns what it did.
     """
+    from vfilc import determinism
+
+    determinism.check()  # a remote worker started without the pins refuses here
     global _limits
     for var in THREAD_ENV_VARS:
         os.environ[var] = "1"

@@ -394,31 +394,17 @@ _RESULTS_END = "<!-- results: end -->"
 
 def results_markdown(path: Path | None = None) -> str:
     """The headline table of the last summary chapter (``data/results/headline.csv``, written
-    by chapter 09) as Markdown: the paper's numbers beside ours and what ours rest on."""
-    import math
-
+    by chapter 09) as Markdown: the paper's numbers beside ours, with their 95 % bootstrap
+    intervals, and what ours rest on."""
     import pandas as pd
+
+    from .paper import results_table
 
     path = path if path is not None else DATA_DIR / "results" / "headline.csv"
     if not path.exists():
         raise ConfigError(f"{path} is missing: run the summary chapter first (make reproduce)")
     head = pd.read_csv(path)
-
-    def num(v: float, unit: str) -> str:
-        if not math.isfinite(v):
-            return "n/a"
-        return f"{v:.0f} %" if unit == "%" else f"{v:.3g} {unit}"
-
-    rows = [
-        "| task | setting | quantity | paper | ours | ours rests on |",
-        "|---|---|---|---|---|---|",
-    ]
-    for r in head.itertuples():
-        rows.append(
-            f"| {r.task} | {r.setting} | {r.metric} | {num(r.paper, r.unit)} | "
-            f"{num(r.ours, r.unit)} | {r.basis} |"
-        )
-    return "\n".join(rows) + "\n"
+    return results_table(head)
 
 
 def _readme_block(text: str) -> str:

@@ -552,7 +552,9 @@ def constraint_rows_torque(
     mask = np.isin(np.asarray(data.efc_type[:nefc]), types)
     if not mask.any():
         return np.zeros(arm.n)
-    qfrc = jac[mask].T @ np.asarray(data.efc_force[:nefc])[mask]
+    rows = np.ascontiguousarray(jac[mask])
+    qfrc = np.zeros(model.nv)  # rows^T f with MuJoCo's own product, not a CPU-dependent BLAS
+    mujoco.mju_mulMatTVec(qfrc, rows, np.ascontiguousarray(data.efc_force[:nefc][mask]))
     out = qfrc[list(arm.dof)]
     out[-1] += qfrc[arm.mimic_dof]
     return out

@@ -384,7 +384,10 @@ class MixingEnv(TaskEnv):
         """Every grain's centre in the mortar's frame at its current pose: (n, 3), m."""
         d = self.data
         b = self._mortar_body
-        return (d.xpos[self._grain_bodies] - d.xpos[b]) @ d.xmat[b].reshape(3, 3)
+        rel = d.xpos[self._grain_bodies] - d.xpos[b]
+        rot = d.xmat[b].reshape(3, 3)
+        # rel @ rot, element-wise in a fixed order (a BLAS product's kernel depends on the CPU)
+        return rel[:, 0:1] * rot[0] + rel[:, 1:2] * rot[1] + rel[:, 2:3] * rot[2]
 
     def _spilled_mask(self) -> np.ndarray:
         """A grain is spilled once its centre is outside the mortar (module docstring)."""
@@ -399,11 +402,12 @@ class MixingEnv(TaskEnv):
         m, d = self.model, self.data
         fx = fy = 0.0
         f6 = np.zeros(6)
+        f = np.zeros(3)
         pestle = self._gid("pestle")
         for i in self._pairs(self._pestle, self._grain_geoms):
             mujoco.mj_contactForce(m, d, int(i), f6)
-            frame = d.contact.frame[i].reshape(3, 3)
-            f = frame.T @ f6[:3]  # world force, on geom2 by geom1
+            # world force, on geom2 by geom1: frame^T f (MuJoCo's own product, not BLAS)
+            mujoco.mju_mulMatTVec3(f, d.contact.frame[i], f6[:3])
             sign = 1.0 if int(d.contact.geom[i, 1]) == pestle else -1.0
             fx += sign * f[0]
             fy += sign * f[1]

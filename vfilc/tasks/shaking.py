@@ -159,9 +159,10 @@ class ShakingEnv(TaskEnv):
         """Weld the tube to the hand at their current relative pose."""
         m, d = self.model, self.data
         t1, t2 = self._tube_body, self._hand_body
-        r1 = d.xmat[t1].reshape(3, 3)
         m.eq_data[self._lock, 0:3] = 0.0
-        m.eq_data[self._lock, 3:6] = r1.T @ (d.xpos[t2] - d.xpos[t1])
+        rel = np.empty(3)  # r1^T (p2 - p1), MuJoCo's own product (a BLAS one depends on the CPU)
+        mujoco.mju_mulMatTVec3(rel, d.xmat[t1], d.xpos[t2] - d.xpos[t1])
+        m.eq_data[self._lock, 3:6] = rel
         q1 = np.empty(4)
         mujoco.mju_negQuat(q1, d.xquat[t1])
         rel = np.empty(4)

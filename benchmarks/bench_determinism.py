@@ -1,0 +1,100 @@
+"""What the CPU pins of vfilc.determinism cost: the same work pinned and unpinned, in one run.
+
+Each measurement runs in a fresh process, alternately pinned (the project's default) and
+with ``VFILC_UNPINNED=1`` (every library picks its own kernels for this CPU), ``--repeat``
+times each; printed are the medians and the ratio pinned / unpinned.  Measured:
+
+* training: a 2-layer, 200-unit LSTM on six synthetic sequences, 3 epochs (torch, oneDNN, MKL);
+* the model step: 2 000 steps of :class:`vfilc.model.StepPredictor` (numba) on 2 and 8 layers;
+* a closed loop: one 6 s autonomous shaking iteration on the full plant with a fresh model.
+
+Ratios, not absolute times, are the figure: these machines are noisy (+-20 %).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+
+CHILD = r"""
+import vfilc, json, sys, time
+import numpy as np, torch
+torch.set_num_threads(1)
+from vfilc import model
+kind = sys.argv[1]
+rng = np.random.default_rng(0)
+if kind == "train":
+    ins = [rng.standard_normal((1000, 22)).cumsum(0) * 0.01 for _ in range(6)]
+    outs = [rng.standard_normal((1000, 42)).cumsum(0) * 0.01 for _ in range(6)]
+    t = time.perf_counter()
+    model.train(ins, outs, epochs=3, lr=1e-3, batch_size=5, window=300, num_layers=2,
+                progress=False)
+    print(json.dumps({"s": time.perf_counter() - t}))
+elif kind.startswith("step"):
+    layers = int(kind[4:])
+    torch.manual_seed(0)
+    net = model.VFILCNet(hidden=200, num_layers=layers)
+    norm_in = model.Normalizer(np.zeros(22), np.ones(22))
+    norm_out = model.Normalizer(np.zeros(42), np.ones(42))
+    p = model.StepPredictor(net, norm_in, norm_out)
+    x = rng.standard_normal((2000, 22))
+    p.step(x[0])
+    t = time.perf_counter()
+    for row in x:
+        p.step(row)
+    print(json.dumps({"s": (time.perf_counter() - t) / len(x)}))
+elif kind == "loop":
+    from vfilc.experiment import run_iteration
+    from vfilc.tasks import make_task
+    torch.manual_seed(0)
+    net = model.VFILCNet(hidden=200, num_layers=2)
+    pred = model.StepPredictor(net, model.Normalizer(np.zeros(22), np.ones(22)),
+                               model.Normalizer(np.zeros(42), np.ones(42)))
+    env = make_task("shaking", "water10ml", mode="autonomous", seed=0)
+    run_iteration(env, pred, "vfilc", 2.0, 2.0, seed=0, duration_s=1.0)
+    t = time.perf_counter()
+    run_iteration(env, pred, "vfilc", 2.0, 2.0, seed=1, duration_s=6.0)
+    print(json.dumps({"s": time.perf_counter() - t}))
+"""
+
+
+def _once(kind: str, pinned: bool) -> float:
+    env = dict(os.environ)
+    env.pop("VFILC_UNPINNED", None)
+    if not pinned:
+        env["VFILC_UNPINNED"] = "1"
+        for key in ("ATEN_CPU_CAPABILITY", "MKL_CBWR", "ONEDNN_MAX_CPU_ISA", "NUMBA_CPU_NAME",
+                    "NUMBA_CPU_FEATURES", "NPY_DISABLE_CPU_FEATURES"):  # fmt: skip
+            env.pop(key, None)
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD, kind], capture_output=True, text=True, env=env, check=True
+    )
+    return float(json.loads(out.stdout.strip().splitlines()[-1])["s"])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    print("cost of the CPU pins (vfilc.determinism): pinned / unpinned, medians of", args.repeat)
+    print(f"{'measurement':<34} {'pinned':>10} {'unpinned':>10} {'ratio':>7}")
+    for kind, label, _unit, scale in (
+        ("train", "training, 3 epochs (s)", "s", 1.0),
+        ("step2", "model step, 2 layers (us)", "us", 1e6),
+        ("step8", "model step, 8 layers (us)", "us", 1e6),
+        ("loop", "6 s shaking iteration (s)", "s", 1.0),
+    ):
+        a, b = [], []
+        for _ in range(args.repeat):  # alternate, so that drift hits both alike
+            a.append(_once(kind, True))
+            b.append(_once(kind, False))
+        pa, pb = statistics.median(a) * scale, statistics.median(b) * scale
+        print(f"{label:<34} {pa:>10.3g} {pb:>10.3g} {pa / pb:>7.2f}")
+
+
+if __name__ == "__main__":
+    main()
