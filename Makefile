@@ -58,7 +58,7 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 
 test: lint
-	$(BIN)/python -m pytest
+	env $$($(PINS)) $(BIN)/python -m pytest
 
 bench: $(STAMP)
 	env $$($(PINS)) $(BIN)/python benchmarks/bench_closed_loop.py

@@ -1,4 +1,5 @@
-"""Test session setup: a headless OpenGL backend for the offscreen renders of vfilc.video.
+"""Test session setup: the CPU pins before any library loads, and a headless OpenGL
+backend for the offscreen renders of vfilc.video.
 
 MuJoCo picks its GL backend from MUJOCO_GL when it is first imported, so it is set here,
 before any test module imports mujoco.  EGL (Mesa's llvmpipe without a GPU, Debian
@@ -7,5 +8,7 @@ there is one; ``MUJOCO_GL=osmesa pytest`` (package libosmesa6) also works.
 """
 
 import os
+
+import vfilc  # noqa: F401 - first: pins the CPU-dependent library choices (vfilc.determinism)
 
 os.environ.setdefault("MUJOCO_GL", "egl")

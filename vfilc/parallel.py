@@ -23,7 +23,10 @@ import contextlib
 import os
 import pickle
 import queue
+import signal
 import sys
+import threading
+import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import CancelledError, Executor, Future, ProcessPoolExecutor
@@ -47,6 +50,9 @@ __all__ = [
     "LOCAL_DASK",
     "check_address",
     "THREAD_ENV_VARS",
+    "ROOT_PID_VAR",
+    "watch_for_orphaning",
+    "stop_on_signals",
 ]
 
 #: ``address`` value that starts a throw-away local Dask cluster
@@ -64,6 +70,60 @@ THREAD_ENV_VARS: tuple[str, ...] = (
 _MP_CONTEXTS = ("spawn", "forkserver")
 _MAX_LISTED = 20  # failed specs spelled out in a SweepError's message
 _limits: Any = None  # keeps threadpoolctl's limiter alive in a worker
+#: the pid of the run that started everything (``python -m vfilc.reproduce``), inherited
+ROOT_PID_VAR = "VFILC_ROOT_PID"
+_watching = False
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # pragma: no cover - another user's pid: it exists
+        return True
+    return True
+
+
+def watch_for_orphaning(period_s: float = 0.5) -> bool:
+    """End this worker process once what started it is gone.
+
+    A pool's or cluster's worker busy with a long task (a training) would otherwise run on
+    after its kernel or ``make reproduce`` was stopped.  A daemon thread checks every
+    ``period_s`` that the parent is still the one it started under and that the run's root
+    process (:data:`ROOT_PID_VAR`, set by :func:`vfilc.reproduce.main`) is alive, and
+    calls ``os._exit`` otherwise: what the worker finished is stored already (stores are
+    written atomically per result), what it was doing is redone by the next run.
+    Returns whether it started the watch (once per process).
+    """
+    global _watching
+    if _watching:
+        return False
+    parent = os.getppid()
+    root = int(os.environ.get(ROOT_PID_VAR, "0") or 0)
+
+    def watch() -> None:
+        while True:
+            time.sleep(period_s)
+            if os.getppid() != parent or (root and not _alive(root)):
+                os._exit(1)
+
+    threading.Thread(target=watch, name="vfilc-orphan-watch", daemon=True).start()
+    _watching = True
+    return True
+
+
+def stop_on_signals() -> None:
+    """Turn SIGTERM and SIGHUP into ``KeyboardInterrupt`` in this (main) thread, so that a
+    stopped run unwinds like Ctrl-C: pools cancel their queued work, the kernel is shut
+    down, a partial chapter is removed; workers then see their parent gone and end
+    (:func:`watch_for_orphaning`)."""
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"stopped by {signal.Signals(signum).name}")
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, handler)
 
 
 class SerialExecutor(Executor):
@@ -106,6 +166,7 @@ def pin_worker_threads() -> dict[str, Any]:
     from vfilc import determinism
 
     determinism.check()  # a remote worker started without the pins refuses here
+    watch_for_orphaning()
     global _limits
     for var in THREAD_ENV_VARS:
         os.environ[var] = "1"

@@ -137,6 +137,9 @@ def run_notebook(
             cwd=str(ROOT),
             progress_bar=sys.stderr.isatty() or bool(os.environ.get("CI")),
         )
+    except KeyboardInterrupt:  # SIGTERM / SIGHUP / Ctrl-C: papermill shut the kernel down
+        partial.unlink(missing_ok=True)
+        raise
     except PapermillExecutionError as err:
         _record_time(source.stem, prof.name, time.perf_counter() - t0, False)
         failed = out_dir / f".{source.stem}.failed.ipynb"
@@ -464,6 +467,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     mode.add_argument("--readme", action="store_true", help="write it into README.md")
     mode.add_argument("--check", action="store_true", help="fail if README.md differs from it")
     args = parser.parse_args(argv)
+    if args.cmd in ("all", "notebook"):
+        from .parallel import ROOT_PID_VAR, stop_on_signals
+
+        # every process of this run (kernel, pools, a local cluster) ends when this one does
+        os.environ.setdefault(ROOT_PID_VAR, str(os.getpid()))
+        stop_on_signals()
     try:
         if args.cmd == "results":
             if args.readme:
@@ -519,6 +528,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RuntimeError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt as err:
+        print(f"stopped ({err or 'interrupted'}); what finished is stored, rerun to resume",
+              file=sys.stderr)  # fmt: skip
+        return 130
     return 0
 
 
