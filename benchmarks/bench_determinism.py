@@ -6,7 +6,8 @@ times each; printed are the medians and the ratio pinned / unpinned.  Measured:
 
 * training: a 2-layer, 200-unit LSTM on six synthetic sequences, 3 epochs (torch, oneDNN, MKL);
 * the model step: 2 000 steps of :class:`vfilc.model.StepPredictor` (numba) on 2 and 8 layers;
-* a closed loop: one 6 s autonomous shaking iteration on the full plant with a fresh model.
+* the 500 Hz loop: a 10 s wiping demonstration under bilateral control (MuJoCo, the compiled
+  controller, servos and task checks).
 
 Ratios, not absolute times, are the figure: these machines are noisy (+-20 %).
 """
@@ -48,16 +49,10 @@ elif kind.startswith("step"):
         p.step(row)
     print(json.dumps({"s": (time.perf_counter() - t) / len(x)}))
 elif kind == "loop":
-    from vfilc.experiment import run_iteration
-    from vfilc.tasks import make_task
-    torch.manual_seed(0)
-    net = model.VFILCNet(hidden=200, num_layers=2)
-    pred = model.StepPredictor(net, model.Normalizer(np.zeros(22), np.ones(22)),
-                               model.Normalizer(np.zeros(42), np.ones(42)))
-    env = make_task("shaking", "water10ml", mode="autonomous", seed=0)
-    run_iteration(env, pred, "vfilc", 2.0, 2.0, seed=0, duration_s=1.0)
+    from vfilc.demos import run_demo
+    run_demo("wiping", "h15cm", 0.6, 0, 1.0)  # compiles the kernels
     t = time.perf_counter()
-    run_iteration(env, pred, "vfilc", 2.0, 2.0, seed=1, duration_s=6.0)
+    run_demo("wiping", "h15cm", 0.6, 1, 10.0)
     print(json.dumps({"s": time.perf_counter() - t}))
 """
 
@@ -86,7 +81,7 @@ def main() -> None:
         ("train", "training, 3 epochs (s)", "s", 1.0),
         ("step2", "model step, 2 layers (us)", "us", 1e6),
         ("step8", "model step, 8 layers (us)", "us", 1e6),
-        ("loop", "6 s shaking iteration (s)", "s", 1.0),
+        ("loop", "10 s wiping demonstration (s)", "s", 1.0),
     ):
         a, b = [], []
         for _ in range(args.repeat):  # alternate, so that drift hits both alike
