@@ -3,11 +3,14 @@ in any process and on any x86-64 CPU with AVX2.
 
 Each run is a fresh Python process with its own hash seed, so nothing may depend on process
 state.  Two machines are played on one: the second process asks every library for other
-kernels than the first (torch's default kernels instead of the machine's best, MKL's and
-oneDNN's AVX-512 branches, numba compiling for the generic or the host CPU, numpy's
-AVX-512 loops), as another CPU would have them pick.  ``vfilc.determinism`` pins every one
-of these choices, so the two must agree; with the pins off (``VFILC_UNPINNED=1``) the
-same two settings give other weights, which shows that the test can tell.
+kernels than the first (torch's default kernels instead of the machine's best, MKL's AVX2
+branch instead of its own choice, numba compiling for the generic or the host CPU, numpy
+with or without its AVX-512 loops), as another CPU would have them pick.
+``vfilc.determinism`` pins every one of these choices, so the two must agree; with the pins
+off (``VFILC_UNPINNED=1``) the same two settings give other weights, which shows that the
+test can tell.  oneDNN's training kernels are left to the CPU by default (a training class,
+see ``vfilc.determinism``); with ``VFILC_PIN_TRAINING=1`` they are pinned too, and then two
+machines that differ in them train the same weights.
 """
 
 import json
@@ -18,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from vfilc.determinism import PINNED_ENV, UNPIN_VAR
+from vfilc.determinism import PIN_TRAINING_VAR, PINNED_ENV, TRAINING_ENV, UNPIN_VAR
 
 HERE = Path(__file__).resolve().parent
 
@@ -26,23 +29,24 @@ HERE = Path(__file__).resolve().parent
 MACHINE_A = {
     "ATEN_CPU_CAPABILITY": "avx512",
     "MKL_CBWR": "AUTO",
-    "ONEDNN_MAX_CPU_ISA": "ALL",
     "NUMBA_CPU_NAME": "host",
     "NPY_DISABLE_CPU_FEATURES": "",
 }
 #: what an older or other CPU would pick: torch's portable kernels, MKL's AVX2 branch,
-#: oneDNN's AVX2 kernels, numba's generic target, numpy without its AVX-512 loops
+#: numba's generic target, numpy without its AVX-512 loops
 MACHINE_B = {
     "ATEN_CPU_CAPABILITY": "default",
     "MKL_CBWR": "AVX2",
-    "ONEDNN_MAX_CPU_ISA": "AVX2",
     "NUMBA_CPU_NAME": "generic",
     "NPY_DISABLE_CPU_FEATURES": "X86_V4,AVX512_ICL,AVX512_SPR",
 }
 
 
+_OURS = {*PINNED_ENV, *TRAINING_ENV, UNPIN_VAR, PIN_TRAINING_VAR}
+
+
 def _run(root: Path, hash_seed: str, machine: dict[str, str], *args: str, pinned=True) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in PINNED_ENV and k != UNPIN_VAR}
+    env = {k: v for k, v in os.environ.items() if k not in _OURS}
     env.update(machine, PYTHONHASHSEED=hash_seed)
     if machine["NUMBA_CPU_NAME"] == "host":
         del env["NUMBA_CPU_NAME"]  # numba's own default: compile for the host
@@ -71,6 +75,16 @@ def test_two_machines_give_the_same_bits(tmp_path):
 
 
 @pytest.mark.slow
+def test_with_training_pinned_too_other_onednn_kernels_train_the_same_weights(tmp_path):
+    strict = {PIN_TRAINING_VAR: "1"}
+    a = _run(tmp_path / "a", "1", {**MACHINE_A, **strict, "ONEDNN_MAX_CPU_ISA": "ALL"},
+             "--train-only")  # fmt: skip
+    b = _run(tmp_path / "b", "2", {**MACHINE_B, **strict, "ONEDNN_MAX_CPU_ISA": "AVX2"},
+             "--train-only")  # fmt: skip
+    assert a == b
+
+
+@pytest.mark.slow
 def test_without_the_pins_the_two_machines_train_other_weights(tmp_path):
     a = _run(tmp_path / "a", "1", MACHINE_A, "--train-only", pinned=False)
     b = _run(tmp_path / "b", "1", MACHINE_B, "--train-only", pinned=False)
@@ -80,7 +94,7 @@ def test_without_the_pins_the_two_machines_train_other_weights(tmp_path):
 
 def test_a_process_that_loaded_numpy_first_refuses_to_produce_results():
     """A library loaded before vfilc keeps the host's kernels: the first stage says so."""
-    env = {k: v for k, v in os.environ.items() if k not in PINNED_ENV and k != UNPIN_VAR}
+    env = {k: v for k, v in os.environ.items() if k not in _OURS}
     code = (
         "import numpy, numba\n"
         "import vfilc\n"

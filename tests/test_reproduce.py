@@ -345,3 +345,38 @@ def test_the_introductions_headline_table_is_the_summarys(tmp_path, monkeypatch)
     text = reproduce.write_headline_include(out).read_text()
     assert text == reproduce.results_markdown() and "| 50 % | 75 % | 10 of 10 trials |" in text
     assert "_generated/headline.md" in (reproduce.BOOK / "intro.md").read_text()
+
+
+def test_results_check_on_another_training_class_compares_within_the_intervals(tmp_path):
+    """The README's numbers from one training class, the run from another: each run number
+    must lie in the README's interval; a number outside it (or n/a against a number) fails."""
+    import pandas as pd
+
+    from vfilc.reproduce import check_readme_results, write_readme_results
+
+    def head(ours, lo, hi, cls):
+        path = tmp_path / f"{cls}-{ours}.csv"
+        pd.DataFrame(
+            [{"task": "shaking", "setting": "2.0 Hz", "metric": "reduction", "paper": 50.0,
+              "ours": ours, "ci_low": lo, "ci_high": hi, "unit": "%", "basis": "10 of 10",
+              "training_class": cls}]
+        ).to_csv(path, index=False)  # fmt: skip
+        return path
+
+    readme = tmp_path / "README.md"
+    from vfilc.reproduce import _RESULTS_BEGIN, _RESULTS_END
+
+    readme.write_text(f"{_RESULTS_BEGIN}\n{_RESULTS_END}\n")
+    write_readme_results(readme, head(75.0, 60.0, 88.0, "avx512"))
+    assert "75 % [60, 88]" in readme.read_text()
+    # same class, same draw: exact
+    assert check_readme_results(readme, head(75.0, 60.0, 88.0, "avx512"))[0] == []
+    problems, how = check_readme_results(readme, head(80.0, 60.0, 90.0, "avx512"))
+    assert problems and "equal" in how
+    # another class: within the README's interval passes, outside fails
+    problems, how = check_readme_results(readme, head(82.0, 70.0, 95.0, "avx2"))
+    assert problems == [] and "interval" in how
+    problems, _ = check_readme_results(readme, head(55.0, 40.0, 70.0, "avx2"))
+    assert problems and "outside the interval" in problems[0]
+    problems, _ = check_readme_results(readme, head(float("nan"), 0.0, 0.0, "avx2"))
+    assert problems

@@ -1,4 +1,4 @@
-"""The same numbers on any x86-64 CPU with AVX2: every CPU-dependent choice pinned, in one place.
+"""The same numbers on any x86-64 CPU with AVX2: the CPU-dependent choices pinned, in one place.
 
 A contact-rich closed loop amplifies the last bit of a float into another trajectory, so
 a result is only reproducible if every floating-point operation on its path is the same
@@ -16,9 +16,8 @@ variable                          pinned to           why
 ``MKL_CBWR``                      ``COMPATIBLE``      torch's matrix products go to MKL, whose
                                                       AVX2 branch is only reproducible across
                                                       *Intel* CPUs; its SSE2 branch on all x86-64
-``ONEDNN_MAX_CPU_ISA``            ``AVX2``            oneDNN's JIT kernels: torch trains the
-                                                      LSTM through oneDNN's RNN (its gemm kernels
-                                                      are chosen by ISA)
+``ONEDNN_MAX_CPU_ISA``            ``AVX2`` only with  torch trains the LSTM through oneDNN's
+                                  the training pin    RNN; see below
 ``NUMBA_CPU_NAME``,               ``x86-64-v3``, no   the compiled loop and the model step are
 ``NUMBA_CPU_FEATURES``            extra features      built for AVX2 (x86-64-v3), not for the
                                                       host's AVX-512; numba never contracts a
@@ -35,6 +34,17 @@ be forced (some machines set ``OPENBLAS_CORETYPE`` so that it runs correctly); i
 BLAS call is left on the result path: the model step's products are explicit loops in
 :mod:`vfilc.model`, the scenes' frame rotations MuJoCo's own ``mju_*`` or element-wise numpy.
 
+One choice is left to the CPU by default: oneDNN's LSTM kernels in training.  Capped at
+AVX2 they fall back to oneDNN's reference RNN, which trains about 1.7 times slower here
+(``make bench``), time the full run in CI cannot spare while the models need longer
+training (the model issue); so by default training
+uses the widest kernels the CPU has, and trained weights, and every number resting on them,
+are bit-identical between CPUs of the same *training class* (:func:`training_class`: AVX-512
+or AVX2) and another draw of the same experiment across classes.  ``VFILC_PIN_TRAINING=1``
+caps oneDNN at AVX2 too, for weights that are the same on every AVX2 CPU, at that cost.
+``python -m vfilc.reproduce results --check`` compares exactly on a machine of the README's
+class and within the README's intervals on another, and says so.
+
 The variables are read when each library loads, so :func:`pin` runs when :mod:`vfilc` is
 first imported, before numpy, torch or numba are; every process the project starts
 (papermill kernels, worker pools, local Dask clusters) inherits them.  A process that
@@ -49,7 +59,18 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["PINNED_ENV", "UNPIN_VAR", "pin", "pinned", "check", "main"]
+__all__ = [
+    "PINNED_ENV",
+    "TRAINING_ENV",
+    "UNPIN_VAR",
+    "PIN_TRAINING_VAR",
+    "pin",
+    "pinned",
+    "training_pinned",
+    "training_class",
+    "check",
+    "main",
+]
 
 #: numpy's dispatch targets above AVX2 (numpy 2.4 on x86-64: X86_V4 is AVX-512 SKX)
 _NUMPY_ABOVE_AVX2 = "X86_V4,AVX512_ICL,AVX512_SPR"
@@ -58,7 +79,6 @@ _NUMPY_ABOVE_AVX2 = "X86_V4,AVX512_ICL,AVX512_SPR"
 PINNED_ENV: dict[str, str] = {
     "ATEN_CPU_CAPABILITY": "avx2",
     "MKL_CBWR": "COMPATIBLE",
-    "ONEDNN_MAX_CPU_ISA": "AVX2",
     "NUMBA_CPU_NAME": "x86-64-v3",
     "NUMBA_CPU_FEATURES": "",
     "NUMBA_DISABLE_INTEL_SVML": "1",
@@ -67,6 +87,34 @@ PINNED_ENV: dict[str, str] = {
 
 #: set to 1 to leave every library's own choice (results then depend on the CPU)
 UNPIN_VAR = "VFILC_UNPINNED"
+#: set to 1 to pin training too (oneDNN capped at AVX2: the same weights on every AVX2 CPU)
+PIN_TRAINING_VAR = "VFILC_PIN_TRAINING"
+#: what :data:`PIN_TRAINING_VAR` adds to :data:`PINNED_ENV`
+TRAINING_ENV: dict[str, str] = {"ONEDNN_MAX_CPU_ISA": "AVX2"}
+
+
+def training_pinned() -> bool:
+    """Whether training's oneDNN kernels are pinned too (``VFILC_PIN_TRAINING=1``)."""
+    return os.environ.get(PIN_TRAINING_VAR, "") in ("1", "true", "yes")
+
+
+def training_class() -> str:
+    """Which oneDNN kernels train the models here: ``"avx2"`` when pinned or on a CPU
+    without AVX-512, ``"avx512"`` on one with it (F, CD, BW, DQ, VL: oneDNN's
+    ``avx512_core``).  Weights are bit-identical between machines of one class."""
+    if training_pinned():
+        return "avx2"
+    flags: set[str] = set()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("flags"):
+                    flags = set(line.split(":", 1)[1].split())
+                    break
+    except OSError:  # pragma: no cover - not Linux
+        return "unknown"
+    core = {"avx512f", "avx512cd", "avx512bw", "avx512dq", "avx512vl"}
+    return "avx512" if core <= flags else "avx2"
 
 
 def pinned() -> bool:
@@ -79,6 +127,8 @@ def pin() -> None:
     if not pinned():
         return
     os.environ.update(PINNED_ENV)
+    if training_pinned():
+        os.environ.update(TRAINING_ENV)
 
 
 _checked = False

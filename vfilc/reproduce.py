@@ -407,7 +407,11 @@ def results_markdown(path: Path | None = None) -> str:
     if not path.exists():
         raise ConfigError(f"{path} is missing: run the summary chapter first (make reproduce)")
     head = pd.read_csv(path)
-    return results_table(head)
+    cls = str(head["training_class"].iloc[0]) if "training_class" in head and len(head) else "?"
+    return (
+        f"Trained in the `{cls}` training class (oneDNN's LSTM kernels; the book's "
+        "Reproducibility page says what that means).\n\n" + results_table(head)
+    )
 
 
 def _readme_block(text: str) -> str:
@@ -423,19 +427,76 @@ def write_readme_results(readme: Path = README, path: Path | None = None) -> boo
     return _rewrite_block(readme, text, _RESULTS_BEGIN, _RESULTS_END, results_markdown(path))
 
 
-def readme_results_problems(readme: Path = README, path: Path | None = None) -> list[str]:
-    """How the README's results table differs from the summary chapter's (empty: it matches)."""
-    have = _readme_block(readme.read_text(encoding="utf-8")).splitlines()
-    want = results_markdown(path).splitlines()
-    if have == want:
-        return []
+_CLASS = re.compile(r"Trained in the `([^`]+)` training class")
+_NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:e-?\d+)?")
+
+
+def _rows(block: str) -> dict[tuple[str, ...], str]:
+    """The results table's rows: (task, setting, quantity) -> the "ours" cell."""
+    out = {}
+    for line in block.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 6 and cells[0] not in ("task", "---"):
+            out[tuple(cells[:3])] = cells[4]
+    return out
+
+
+def _within(readme_cell: str, run_cell: str) -> bool:
+    """Whether the run's number lies in the README's 95 % interval (or both are n/a)."""
+    if readme_cell == "n/a" or run_cell == "n/a":
+        return readme_cell == run_cell
+    interval = re.search(r"\[([^\]]+)\]", readme_cell)
+    value = _NUMBER.match(run_cell)
+    if interval is None or value is None:
+        return readme_cell == run_cell
+    lo, hi = (float(x) for x in _NUMBER.findall(interval.group(1))[:2])
+    return lo <= float(value.group(0)) <= hi
+
+
+def check_readme_results(readme: Path = README, path: Path | None = None) -> tuple[list[str], str]:
+    """Compare the README's results table with the summary chapter's: ``(problems, how)``.
+
+    On a machine of the README's training class (:func:`vfilc.determinism.training_class`)
+    the run is the same draw and the tables must be equal, line for line.  On a machine of
+    another class the trained weights, and so every row, are another draw of the same
+    experiment: then each of the run's numbers must lie within the README's 95 % interval
+    (a row without an interval must be equal), and ``how`` says so.
+    """
+    have = _readme_block(readme.read_text(encoding="utf-8"))
+    want = results_markdown(path)
+    cls_have, cls_want = _CLASS.search(have), _CLASS.search(want)
+    if cls_have and cls_want and cls_have.group(1) != cls_want.group(1):
+        how = (
+            f"this run trained in the {cls_want.group(1)!r} class, the README's numbers in the "
+            f"{cls_have.group(1)!r} class: every row rests on the trained models, so each of "
+            "this run's numbers is checked against the README's 95 % interval, not its bits"
+        )
+        rows_have, rows_want = _rows(have), _rows(want)
+        problems = [f"row {' / '.join(k)} is missing from the run" for k in rows_have
+                    if k not in rows_want]  # fmt: skip
+        problems += [
+            f"{' / '.join(k)}: README {rows_have[k]}, run {rows_want[k]} (outside the interval)"
+            for k in rows_have
+            if k in rows_want and not _within(rows_have[k], rows_want[k])
+        ]
+        return problems, how
+    how = "same training class: the tables must be equal"
+    have_lines, want_lines = have.splitlines(), want.splitlines()
+    if have_lines == want_lines:
+        return [], how
     out = []
-    for k in range(max(len(have), len(want))):
-        a = have[k] if k < len(have) else "(missing)"
-        b = want[k] if k < len(want) else "(missing)"
+    for k in range(max(len(have_lines), len(want_lines))):
+        a = have_lines[k] if k < len(have_lines) else "(missing)"
+        b = want_lines[k] if k < len(want_lines) else "(missing)"
         if a != b:
             out.append(f"README: {a}\n    run:    {b}")
-    return out
+    return out, how
+
+
+def readme_results_problems(readme: Path = README, path: Path | None = None) -> list[str]:
+    """How the README's results table differs from the summary chapter's (empty: it matches),
+    as :func:`check_readme_results` judges it."""
+    return check_readme_results(readme, path)[0]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -479,13 +540,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 changed = write_readme_results()
                 print(f"README.md {'updated' if changed else 'already up to date'}")
             elif args.check:
-                problems = readme_results_problems()
+                problems, how = check_readme_results()
                 if problems:
                     print("README.md's results differ from the summary chapter's:", file=sys.stderr)
                     print("\n".join(problems), file=sys.stderr)
+                    print(f"({how})", file=sys.stderr)
                     print("run `python -m vfilc.reproduce results --readme`", file=sys.stderr)
                     return 1
-                print("README.md's results match the summary chapter's")
+                print(f"README.md's results match the summary chapter's ({how})")
             else:
                 print(results_markdown(), end="")
             return 0
