@@ -53,3 +53,33 @@ def test_the_scaling_plot_draws_the_linear_cost_through_the_one_worker_points():
     line = ax.get_lines()[0]
     assert list(line.get_ydata()) == [0.0, 40.0]  # 5 s per trial up to 8 trials
     plt.close(fig)
+
+
+def test_per_iteration_bars_span_the_trials_and_name_a_smaller_n():
+    """Bars run from the lowest to the highest trial (an error's never below zero, as a
+    standard deviation's can), and a point resting on fewer trials than ran says how many."""
+    from vfilc.plots import plot_abs_error_per_iteration
+
+    rows = [(0, 1, 1.30, True), (1, 1, 1.38, True), (2, 1, 1.10, True),
+            (0, 2, 1.39, True), (1, 2, 1.41, True), (2, 2, 0.0, False)]  # fmt: skip
+    df = pd.DataFrame(
+        [
+            {
+                "condition": "h15cm",
+                "trial": t,
+                "iteration": i,
+                "f_cmd": 1.4,
+                "f_res": f,
+                "success": ok,
+            }
+            for t, i, f, ok in rows
+        ]  # fmt: skip
+    )
+    fig, ax = plt.subplots()
+    plot_abs_error_per_iteration(ax, df)
+    bars = [seg for coll in ax.collections for seg in coll.get_segments()]
+    spans = sorted((round(float(s[:, 1].min()), 6), round(float(s[:, 1].max()), 6)) for s in bars)
+    assert spans == [(0.01, 0.01), (0.02, 0.3)]  # iteration 2: 0.01 and 0.01; 1: 0.02..0.3
+    assert all(lo >= 0 for lo, _ in spans)
+    assert [a.get_text() for a in ax.texts] == ["2"]  # iteration 2 rests on 2 of 3 trials
+    plt.close(fig)

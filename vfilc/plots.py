@@ -43,7 +43,8 @@ COLORS: dict[str, str] = {
 
 
 def per_iteration_stats(df: pd.DataFrame, value: str = "f_res") -> pd.DataFrame:
-    """Mean, std and count of ``value`` over trials, per iteration, successes only.
+    """Mean, std, lowest, highest and count of ``value`` over trials, per iteration,
+    successes only.
 
     ``value`` may be ``"abs_error"``, computed as ``|f_cmd - f_res|``.
     """
@@ -51,7 +52,9 @@ def per_iteration_stats(df: pd.DataFrame, value: str = "f_res") -> pd.DataFrame:
     if value == "abs_error":
         ok["abs_error"] = (ok["f_cmd"] - ok["f_res"]).abs()
     g = ok.groupby("iteration")[value]
-    return pd.DataFrame({"mean": g.mean(), "std": g.std(ddof=0), "n": g.count()})
+    return pd.DataFrame(
+        {"mean": g.mean(), "std": g.std(ddof=0), "min": g.min(), "max": g.max(), "n": g.count()}
+    )
 
 
 def _groups(df: pd.DataFrame, by: str | None) -> list[tuple[str, pd.DataFrame]]:
@@ -72,10 +75,13 @@ def _draw(
         st = per_iteration_stats(d, value)
         shift = (gi - (len(groups) - 1) / 2) * width / max(1, len(groups))
         color = COLORS.get(name)
+        # the spread the mean rests on: the lowest to the highest trial (never below zero
+        # for an error, unlike a standard deviation), and n where fewer trials than the
+        # setting ran succeeded at that iteration
         ax.errorbar(
             st.index + shift,
             st["mean"],
-            yerr=st["std"],
+            yerr=[st["mean"] - st["min"], st["max"] - st["mean"]],
             marker="o",
             ms=4,
             capsize=2,
@@ -83,6 +89,12 @@ def _draw(
             color=color,
             label=name or None,
         )
+        ran = int(d.groupby([c for c in ("condition", "trial") if c in d]).ngroups)
+        for it, row in st.iterrows():
+            if int(row["n"]) < ran:
+                ax.annotate(f"{int(row['n'])}", (it + shift, row["max"]), fontsize=6,
+                            color=color, xytext=(0, 2), textcoords="offset points",
+                            ha="center", va="bottom")  # fmt: skip
     ax.set_xlabel("iteration")
     iters = sorted(df["iteration"].unique())
     if iters:
@@ -97,7 +109,8 @@ def plot_frequency_per_iteration(
     order: Sequence[str] | None = None,
     title: str | None = None,
 ) -> Axes:
-    """Real motion frequency per iteration (mean +- std over trials), command as red dashes."""
+    """Real motion frequency per iteration (mean, lowest to highest trial), command as red
+    dashes; a small number beside a point is how many trials it rests on, where fewer."""
     _draw(ax, df, "f_res", by, order)
     for f_cmd in sorted(df["f_cmd"].unique()):
         ax.axhline(f_cmd, color="red", ls="--", lw=1.2, zorder=0)
@@ -115,7 +128,8 @@ def plot_abs_error_per_iteration(
     order: Sequence[str] | None = None,
     title: str | None = None,
 ) -> Axes:
-    """Absolute frequency error ``|f_cmd - f_res|`` per iteration (mean +- std over trials)."""
+    """Absolute frequency error ``|f_cmd - f_res|`` per iteration (mean, lowest to highest
+    trial; a small number: the trials it rests on, where fewer than ran)."""
     _draw(ax, df, "abs_error", by, order)
     ax.set_ylabel("$|f^{cmd} - f^{res}|$ (Hz)")
     ax.set_ylim(bottom=0.0)
@@ -137,20 +151,20 @@ def plot_baseline(
 ) -> Axes:
     """A one-iteration baseline (non-VFIL) as a grey band across the iteration axis.
 
-    The band is the mean +- std over its successful trials; nothing is drawn
-    if none succeeded.
+    The line is the mean over its successful trials, the band their lowest to highest;
+    nothing is drawn if none succeeded.
     """
     ok = df[df["success"]]
     if ok.empty:
         return ax
     v = (ok["f_cmd"] - ok["f_res"]).abs() if value == "abs_error" else ok["f_res"]
-    mean, std = float(v.mean()), float(v.std(ddof=0))
+    mean, vmin, vmax = float(v.mean()), float(v.min()), float(v.max())
     lo, hi = ax.get_ylim()
     ax.axhline(mean, color=COLORS["non_vfil"], ls=":", lw=1.5, label=label)
-    ax.axhspan(mean - std, mean + std, color=COLORS["non_vfil"], alpha=0.15, lw=0)
+    ax.axhspan(vmin, vmax, color=COLORS["non_vfil"], alpha=0.15, lw=0)
     # a panel whose limits were fixed before (an error axis from 0) still shows the band
-    pad = 0.05 * max(hi - lo, 2 * std, abs(mean), 1e-9)
-    ax.set_ylim(min(lo, mean - std - pad), max(hi, mean + std + pad))
+    pad = 0.05 * max(hi - lo, vmax - vmin, abs(mean), 1e-9)
+    ax.set_ylim(min(lo, vmin - pad), max(hi, vmax + pad))
     return ax
 
 
