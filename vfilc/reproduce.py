@@ -408,9 +408,10 @@ def results_markdown(path: Path | None = None) -> str:
         raise ConfigError(f"{path} is missing: run the summary chapter first (make reproduce)")
     head = pd.read_csv(path)
     cls = str(head["training_class"].iloc[0]) if "training_class" in head and len(head) else "?"
+    prof = str(head["profile"].iloc[0]) if "profile" in head and len(head) else "?"
     return (
-        f"Trained in the `{cls}` training class (oneDNN's LSTM kernels; the book's "
-        "Reproducibility page says what that means).\n\n" + results_table(head)
+        f"The `{prof}` profile. Trained in the `{cls}` training class (oneDNN's LSTM "
+        "kernels; the book's Reproducibility page says what that means).\n\n" + results_table(head)
     )
 
 
