@@ -36,7 +36,7 @@ BLAS call is left on the result path: the model step's products are explicit loo
 
 One choice is left to the CPU by default: oneDNN's LSTM kernels in training.  Capped at
 AVX2 they fall back to oneDNN's reference RNN, which trains about 1.7 times slower here
-(``make bench``), time the full run in CI cannot spare while the models need longer
+(``make bench``), time the full run cannot spare while the models need longer
 training (the model issue); so by default training
 uses the widest kernels the CPU has, and trained weights, and every number resting on them,
 are bit-identical between CPUs of the same *training class* (:func:`training_class`: AVX-512
