@@ -6,8 +6,7 @@ times each; printed are the medians and the ratio pinned / unpinned.  Measured:
 
 * training: a 2-layer, 200-unit LSTM on six synthetic sequences, 3 epochs (torch, oneDNN, MKL);
 * the model step: 2 000 steps of :class:`vfilc.model.StepPredictor` (numba) on 2 and 8 layers;
-* training again with ``VFILC_PIN_TRAINING=1`` (oneDNN capped at AVX2 too), the pin left off
-  by default;
+* training with and without oneDNN's pin (``VFILC_PIN_TRAINING=0``), everything else pinned;
 * the 500 Hz loop: a 10 s wiping demonstration under bilateral control (MuJoCo, the compiled
   controller, servos and task checks).
 
@@ -59,12 +58,10 @@ elif kind == "loop":
 """
 
 
-def _once(kind: str, pinned: bool, training: bool = False) -> float:
+def _once(kind: str, pinned: bool, training: bool = True) -> float:
     env = dict(os.environ)
     env.pop("VFILC_UNPINNED", None)
-    env.pop("VFILC_PIN_TRAINING", None)
-    if training:
-        env["VFILC_PIN_TRAINING"] = "1"
+    env["VFILC_PIN_TRAINING"] = "1" if training else "0"
     if not pinned:
         env["VFILC_UNPINNED"] = "1"
         for key in ("ATEN_CPU_CAPABILITY", "MKL_CBWR", "ONEDNN_MAX_CPU_ISA", "NUMBA_CPU_NAME",
@@ -94,13 +91,13 @@ def main() -> None:
             b.append(_once(kind, False))
         pa, pb = statistics.median(a) * scale, statistics.median(b) * scale
         print(f"{label:<34} {pa:>10.3g} {pb:>10.3g} {pa / pb:>7.2f}")
-    # the pin left off by default: oneDNN capped at AVX2 in training (VFILC_PIN_TRAINING=1)
+    # the one pin that costs: everything pinned but oneDNN (VFILC_PIN_TRAINING=0) against all
     a, b = [], []
     for _ in range(args.repeat):
-        a.append(_once("train", True, training=True))
-        b.append(_once("train", False))
+        a.append(_once("train", True))
+        b.append(_once("train", True, training=False))
     pa, pb = statistics.median(a), statistics.median(b)
-    print(f"{'training, oneDNN pinned too (s)':<34} {pa:>10.3g} {pb:>10.3g} {pa / pb:>7.2f}")
+    print(f"{'training, oneDNN pinned / not (s)':<34} {pa:>10.3g} {pb:>10.3g} {pa / pb:>7.2f}")
 
 
 if __name__ == "__main__":

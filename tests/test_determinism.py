@@ -8,9 +8,9 @@ branch instead of its own choice, numba compiling for the generic or the host CP
 with or without its AVX-512 loops), as another CPU would have them pick.
 ``vfilc.determinism`` pins every one of these choices, so the two must agree; with the pins
 off (``VFILC_UNPINNED=1``) the same two settings give other weights, which shows that the
-test can tell.  oneDNN's training kernels are left to the CPU by default (a training class,
-see ``vfilc.determinism``); with ``VFILC_PIN_TRAINING=1`` they are pinned too, and then two
-machines that differ in them train the same weights.
+test can tell.  oneDNN's training kernels are pinned too (by default); with
+``VFILC_PIN_TRAINING=0`` they are left to the CPU, and the same two machines then train
+other weights where one has oneDNN's AVX-512 kernels.
 """
 
 import json
@@ -29,14 +29,16 @@ HERE = Path(__file__).resolve().parent
 MACHINE_A = {
     "ATEN_CPU_CAPABILITY": "avx512",
     "MKL_CBWR": "AUTO",
+    "ONEDNN_MAX_CPU_ISA": "ALL",
     "NUMBA_CPU_NAME": "host",
     "NPY_DISABLE_CPU_FEATURES": "",
 }
 #: what an older or other CPU would pick: torch's portable kernels, MKL's AVX2 branch,
-#: numba's generic target, numpy without its AVX-512 loops
+#: oneDNN's AVX2 kernels, numba's generic target, numpy without its AVX-512 loops
 MACHINE_B = {
     "ATEN_CPU_CAPABILITY": "default",
     "MKL_CBWR": "AVX2",
+    "ONEDNN_MAX_CPU_ISA": "AVX2",
     "NUMBA_CPU_NAME": "generic",
     "NPY_DISABLE_CPU_FEATURES": "X86_V4,AVX512_ICL,AVX512_SPR",
 }
@@ -75,13 +77,20 @@ def test_two_machines_give_the_same_bits(tmp_path):
 
 
 @pytest.mark.slow
-def test_with_training_pinned_too_other_onednn_kernels_train_the_same_weights(tmp_path):
-    strict = {PIN_TRAINING_VAR: "1"}
-    a = _run(tmp_path / "a", "1", {**MACHINE_A, **strict, "ONEDNN_MAX_CPU_ISA": "ALL"},
-             "--train-only")  # fmt: skip
-    b = _run(tmp_path / "b", "2", {**MACHINE_B, **strict, "ONEDNN_MAX_CPU_ISA": "AVX2"},
-             "--train-only")  # fmt: skip
-    assert a == b
+def test_with_training_left_to_the_cpu_its_onednn_kernels_show(tmp_path):
+    """``VFILC_PIN_TRAINING=0``: everything else pinned, oneDNN's AVX-512 kernels against its
+    AVX2 ones train other weights (on a machine that has AVX-512; elsewhere both are AVX2)."""
+    loose = {PIN_TRAINING_VAR: "0"}
+    a = _run(tmp_path / "a", "1", {**MACHINE_A, **loose}, "--train-only")
+    b = _run(tmp_path / "b", "1", {**MACHINE_B, **loose}, "--train-only")
+    assert a["torch_capability"] == b["torch_capability"] == "AVX2"
+    assert (a["wiping_weights"] != b["wiping_weights"]) == _has_avx512()
+
+
+def _has_avx512() -> bool:
+    with open("/proc/cpuinfo") as fh:
+        flags = next(line for line in fh if line.startswith("flags")).split()
+    return {"avx512f", "avx512bw", "avx512dq", "avx512vl", "avx512cd"} <= set(flags)
 
 
 @pytest.mark.slow

@@ -16,8 +16,8 @@ variable                          pinned to           why
 ``MKL_CBWR``                      ``COMPATIBLE``      torch's matrix products go to MKL, whose
                                                       AVX2 branch is only reproducible across
                                                       *Intel* CPUs; its SSE2 branch on all x86-64
-``ONEDNN_MAX_CPU_ISA``            ``AVX2`` only with  torch trains the LSTM through oneDNN's
-                                  the training pin    RNN; see below
+``ONEDNN_MAX_CPU_ISA``            ``AVX2``            torch trains the LSTM through oneDNN's
+                                                      RNN, whose kernels are chosen by ISA
 ``NUMBA_CPU_NAME``,               ``x86-64-v3``, no   the compiled loop and the model step are
 ``NUMBA_CPU_FEATURES``            extra features      built for AVX2 (x86-64-v3), not for the
                                                       host's AVX-512; numba never contracts a
@@ -34,16 +34,13 @@ be forced (some machines set ``OPENBLAS_CORETYPE`` so that it runs correctly); i
 BLAS call is left on the result path: the model step's products are explicit loops in
 :mod:`vfilc.model`, the scenes' frame rotations MuJoCo's own ``mju_*`` or element-wise numpy.
 
-One choice is left to the CPU by default: oneDNN's LSTM kernels in training.  Capped at
-AVX2 they fall back to oneDNN's reference RNN, which trains about 1.7 times slower here
-(``make bench``), time the full run cannot spare while the models need longer
-training (the model issue); so by default training
-uses the widest kernels the CPU has, and trained weights, and every number resting on them,
-are bit-identical between CPUs of the same *training class* (:func:`training_class`: AVX-512
-or AVX2) and another draw of the same experiment across classes.  ``VFILC_PIN_TRAINING=1``
-caps oneDNN at AVX2 too, for weights that are the same on every AVX2 CPU, at that cost.
-``python -m vfilc.reproduce results --check`` compares exactly on a machine of the README's
-class and within the README's intervals on another, and says so.
+Capped at AVX2, oneDNN trains the LSTM with its reference RNN, about 1.7 times slower than
+with its AVX-512 kernels (``make bench``).  That is the price of weights that are the same on
+every AVX2 CPU, and it is paid by default.  ``VFILC_PIN_TRAINING=0`` leaves oneDNN's kernels
+to the CPU for faster training: weights, and every number resting on them, are then the same
+only between CPUs of one *training class* (:func:`training_class`: AVX-512 or AVX2), and
+``python -m vfilc.reproduce results --check`` compares exactly within a class and within
+the README's intervals across classes, and says which it did.
 
 The variables are read when each library loads, so :func:`pin` runs when :mod:`vfilc` is
 first imported, before numpy, torch or numba are; every process the project starts
@@ -87,20 +84,21 @@ PINNED_ENV: dict[str, str] = {
 
 #: set to 1 to leave every library's own choice (results then depend on the CPU)
 UNPIN_VAR = "VFILC_UNPINNED"
-#: set to 1 to pin training too (oneDNN capped at AVX2: the same weights on every AVX2 CPU)
+#: set to 0 to leave training's oneDNN kernels to the CPU (faster; weights per training class)
 PIN_TRAINING_VAR = "VFILC_PIN_TRAINING"
 #: what :data:`PIN_TRAINING_VAR` adds to :data:`PINNED_ENV`
 TRAINING_ENV: dict[str, str] = {"ONEDNN_MAX_CPU_ISA": "AVX2"}
 
 
 def training_pinned() -> bool:
-    """Whether training's oneDNN kernels are pinned too (``VFILC_PIN_TRAINING=1``)."""
-    return os.environ.get(PIN_TRAINING_VAR, "") in ("1", "true", "yes")
+    """Whether training's oneDNN kernels are pinned too (the default; ``VFILC_PIN_TRAINING=0``
+    leaves them to the CPU)."""
+    return os.environ.get(PIN_TRAINING_VAR, "1") not in ("0", "false", "no")
 
 
 def training_class() -> str:
-    """Which oneDNN kernels train the models here: ``"avx2"`` when pinned or on a CPU
-    without AVX-512, ``"avx512"`` on one with it (F, CD, BW, DQ, VL: oneDNN's
+    """Which oneDNN kernels train the models here: ``"avx2"`` when pinned (the default) or on
+    a CPU without AVX-512, ``"avx512"`` on one with it (F, CD, BW, DQ, VL: oneDNN's
     ``avx512_core``).  Weights are bit-identical between machines of one class."""
     if training_pinned():
         return "avx2"
