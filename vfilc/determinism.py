@@ -63,6 +63,7 @@ __all__ = [
     "PIN_TRAINING_VAR",
     "pin",
     "pinned",
+    "pinned_env",
     "training_pinned",
     "training_class",
     "check",
@@ -76,6 +77,7 @@ _NUMPY_ABOVE_AVX2 = "X86_V4,AVX512_ICL,AVX512_SPR"
 PINNED_ENV: dict[str, str] = {
     "ATEN_CPU_CAPABILITY": "avx2",
     "MKL_CBWR": "COMPATIBLE",
+    "ONEDNN_MAX_CPU_ISA": "AVX2",  # left out with VFILC_PIN_TRAINING=0 (TRAINING_ENV)
     "NUMBA_CPU_NAME": "x86-64-v3",
     "NUMBA_CPU_FEATURES": "",
     "NUMBA_DISABLE_INTEL_SVML": "1",
@@ -86,8 +88,16 @@ PINNED_ENV: dict[str, str] = {
 UNPIN_VAR = "VFILC_UNPINNED"
 #: set to 0 to leave training's oneDNN kernels to the CPU (faster; weights per training class)
 PIN_TRAINING_VAR = "VFILC_PIN_TRAINING"
-#: what :data:`PIN_TRAINING_VAR` adds to :data:`PINNED_ENV`
+#: the part of :data:`PINNED_ENV` that ``VFILC_PIN_TRAINING=0`` leaves to the CPU
 TRAINING_ENV: dict[str, str] = {"ONEDNN_MAX_CPU_ISA": "AVX2"}
+
+
+def pinned_env() -> dict[str, str]:
+    """What :func:`pin` sets in this configuration: :data:`PINNED_ENV`, less
+    :data:`TRAINING_ENV` where training is left to the CPU."""
+    if training_pinned():
+        return dict(PINNED_ENV)
+    return {k: v for k, v in PINNED_ENV.items() if k not in TRAINING_ENV}
 
 
 def training_pinned() -> bool:
@@ -100,7 +110,7 @@ def training_class() -> str:
     """Which oneDNN kernels train the models here: ``"avx2"`` when pinned (the default) or on
     a CPU without AVX-512, ``"avx512"`` on one with it (F, CD, BW, DQ, VL: oneDNN's
     ``avx512_core``).  Weights are bit-identical between machines of one class."""
-    if training_pinned():
+    if pinned() and training_pinned():
         return "avx2"
     flags: set[str] = set()
     try:
@@ -124,9 +134,7 @@ def pin() -> None:
     """Write :data:`PINNED_ENV` into ``os.environ`` (overriding), unless unpinned."""
     if not pinned():
         return
-    os.environ.update(PINNED_ENV)
-    if training_pinned():
-        os.environ.update(TRAINING_ENV)
+    os.environ.update(pinned_env())
 
 
 _checked = False
@@ -158,6 +166,8 @@ def _problems() -> list[str]:
     torch = sys.modules.get("torch")
     if torch is not None:
         cap = torch.backends.cpu.get_cpu_capability()
+        if training_pinned() and os.environ.get("ONEDNN_MAX_CPU_ISA") != "AVX2":
+            out.append("oneDNN is not capped at AVX2 (ONEDNN_MAX_CPU_ISA)")
         if cap not in ("AVX2", "NO AVX"):  # NO AVX: a machine below the supported kind
             out.append(f"torch runs its {cap} kernels, not AVX2 (was it imported before vfilc?)")
         branch = _mkl_branch(torch)
@@ -182,7 +192,7 @@ def check() -> None:
         return
     problems = _problems()
     if problems:
-        env = " ".join(f"{k}={v!r}" for k, v in PINNED_ENV.items())
+        env = " ".join(f"{k}={v!r}" for k, v in pinned_env().items())
         raise RuntimeError(
             "this process would give CPU-dependent results: "
             + "; ".join(problems)
@@ -204,11 +214,11 @@ def main(argv: list[str] | None = None) -> int:
 
     args = sys.argv[1:] if argv is None else argv
     if args == ["--env"]:
-        print(" ".join(f"{k}={v}" for k, v in PINNED_ENV.items()))
+        print(" ".join(f"{k}={v}" for k, v in pinned_env().items()))
     elif len(args) == 2 and args[0] == "--kernel-spec":
         path = Path(args[1]) / "kernel.json"
         spec = json.loads(path.read_text())
-        spec["env"] = {**spec.get("env", {}), **PINNED_ENV}
+        spec["env"] = {**spec.get("env", {}), **pinned_env()}
         path.write_text(json.dumps(spec, indent=1) + "\n")
     else:
         print("usage: main(['--env']) | main(['--kernel-spec', DIR])", file=sys.stderr)
