@@ -31,18 +31,15 @@ def _tree(proc: psutil.Process) -> list[psutil.Process]:
         return []
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
-def test_a_signalled_run_ends_every_process_and_keeps_what_finished(tmp_path, sig):
-    data = tmp_path / "data"
-    env = {**os.environ, "VFILC_DATA": str(data)}
-    env.pop("VFILC_ROOT_PID", None)
-    run = subprocess.Popen(
+def _start(notebook: str, env: dict[str, str]) -> subprocess.Popen:
+    """``python -m vfilc.reproduce notebook`` of one chapter, ci profile, two workers."""
+    return subprocess.Popen(
         [
             sys.executable,
             "-m",
             "vfilc.reproduce",
             "notebook",
-            "notebooks/03_demonstrations.ipynb",
+            f"notebooks/{notebook}.ipynb",
             "--profile",
             "ci",
             "--workers",
@@ -54,6 +51,32 @@ def test_a_signalled_run_ends_every_process_and_keeps_what_finished(tmp_path, si
         stderr=subprocess.PIPE,
         start_new_session=True,
     )
+
+
+def _still_running(seen: dict[int, psutil.Process], within_s: float) -> list[psutil.Process]:
+    """The processes of ``seen`` still alive after waiting up to ``within_s`` for them."""
+    end = time.monotonic() + within_s
+    alive = [p for p in seen.values() if p.is_running() and p.status() != "zombie"]
+    while alive and time.monotonic() < end:
+        time.sleep(0.5)
+        alive = [p for p in alive if p.is_running() and p.status() != "zombie"]
+    return alive
+
+
+def _kill(run: subprocess.Popen, seen: dict[int, psutil.Process]) -> None:
+    for p in seen.values():
+        if p.is_running():
+            p.kill()
+    if run.poll() is None:
+        os.killpg(run.pid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_signalled_run_ends_every_process_and_keeps_what_finished(tmp_path, sig):
+    data = tmp_path / "data"
+    env = {**os.environ, "VFILC_DATA": str(data)}
+    env.pop("VFILC_ROOT_PID", None)
+    run = _start("03_demonstrations", env)
     root = psutil.Process(run.pid)
     stored: list[Path] = []
     seen: dict[int, psutil.Process] = {}
@@ -72,22 +95,14 @@ def test_a_signalled_run_ends_every_process_and_keeps_what_finished(tmp_path, si
         before = {p.name for p in stored}
         run.send_signal(sig)
         run.wait(timeout=60)
-        end = time.monotonic() + 20
-        alive = [p for p in seen.values() if p.is_running() and p.status() != "zombie"]
-        while alive and time.monotonic() < end:
-            time.sleep(0.5)
-            alive = [p for p in alive if p.is_running() and p.status() != "zombie"]
+        alive = _still_running(seen, within_s=20)
         assert not alive, f"left running: {[(p.pid, p.name()) for p in alive]}"
         assert run.returncode != 0
         assert not (CHAPTERS / ".03_demonstrations.partial.ipynb").exists()
         after = {p.name for p in (data / "demos").glob("*/*.parquet")}
         assert before <= after, "a demonstration finished before the signal was lost"
     finally:
-        for p in seen.values():
-            if p.is_running():
-                p.kill()
-        if run.poll() is None:
-            os.killpg(run.pid, signal.SIGKILL)
+        _kill(run, seen)
 
 
 def test_a_killed_run_leaves_no_trainer_running(tmp_path):
@@ -103,24 +118,7 @@ def test_a_killed_run_leaves_no_trainer_running(tmp_path):
          "--workers", "2"],  # fmt: skip
         cwd=ROOT, env=env, check=True, capture_output=True, timeout=600,
     )  # fmt: skip
-    run = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "vfilc.reproduce",
-            "notebook",
-            "notebooks/05_learning.ipynb",
-            "--profile",
-            "ci",
-            "--workers",
-            "2",
-        ],  # fmt: skip
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        start_new_session=True,
-    )
+    run = _start("05_learning", env)
     root = psutil.Process(run.pid)
     seen: dict[int, psutil.Process] = {}
     busy = 0
@@ -138,16 +136,8 @@ def test_a_killed_run_leaves_no_trainer_running(tmp_path):
         assert run.poll() is None and busy >= 6, "the trainings never got under way"
         run.send_signal(signal.SIGKILL)
         run.wait(timeout=60)
-        end = time.monotonic() + 15
-        alive = [p for p in seen.values() if p.is_running() and p.status() != "zombie"]
-        while alive and time.monotonic() < end:
-            time.sleep(0.5)
-            alive = [p for p in alive if p.is_running() and p.status() != "zombie"]
+        alive = _still_running(seen, within_s=15)
         assert not alive, f"left running: {[(p.pid, p.name()) for p in alive]}"
         assert len(list((data / "demos").glob("*/*.parquet"))) > 3  # kept for the rerun
     finally:
-        for p in seen.values():
-            if p.is_running():
-                p.kill()
-        if run.poll() is None:
-            os.killpg(run.pid, signal.SIGKILL)
+        _kill(run, seen)
