@@ -361,7 +361,7 @@ def local_slopes(attempts: pd.DataFrame, at: dict[float, float] | None = None) -
         if len(near) < 2:
             continue
         pts = d[d.f_cmd.isin(near)]
-        if pts.f_cmd.nunique() < 2:
+        if pts.f_cmd.nunique() < 2 or len(pts) < 3:  # a slope and its error need 3 points
             continue
         est = estimate_slope(pts.f_cmd.to_numpy(), pts.f_res.to_numpy())
         rows.append({"f_cmd": float(f_cmd), "f_ref_at": x0, "slope": est.slope,
