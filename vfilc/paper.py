@@ -385,11 +385,12 @@ def bootstrap_tables(
     twice.  Deterministic for a given ``seed`` (numpy's PCG64: integers only).
     """
     rng = np.random.default_rng(seed)
-    tables = {task: t[[c for c in _USED if c in t]] for task, t in tables.items()}
+    tables = {
+        task: t[[c for c in _USED if c in t]].reset_index(drop=True) for task, t in tables.items()
+    }
     # per task: per setting, per trial, the row positions of the trial's attempts
     groups: dict[str, list[list[np.ndarray]]] = {}
     for task, t in tables.items():
-        t = t.reset_index(drop=True)
         settings = []
         for _, s in t.groupby(_SETTING, sort=True, dropna=False) if len(t) else []:
             trials = s.groupby("trial", sort=True).indices  # trial -> positions within s
@@ -409,7 +410,7 @@ def bootstrap_tables(
                 draw[task] = t
                 continue
             rows = np.concatenate(parts)
-            d = t.reset_index(drop=True).iloc[rows].copy()
+            d = t.iloc[rows].copy()
             d["trial"] = np.concatenate(labels)
             draw[task] = d.reset_index(drop=True)
         out.append(draw)
