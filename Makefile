@@ -31,27 +31,27 @@ setup: $(STAMP)
 system-deps:
 	bash .ci/system-deps
 
-# the kernel's environment carries vfilc.determinism's pins (a notebook may import numpy first)
-PINS = $(BIN)/python -c "from vfilc.determinism import main; main(['--env'])"
+# the kernel's environment carries vfilc.core.determinism's pins (a notebook may import numpy first)
+PINS = $(BIN)/python -c "from vfilc.core.determinism import main; main(['--env'])"
 KERNEL_DIR := $(VENV)/share/jupyter/kernels/vfilc
 
-$(STAMP): requirements.txt pyproject.toml vfilc/determinism.py
+$(STAMP): requirements.txt pyproject.toml vfilc/core/determinism.py
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -r requirements.txt
 	$(BIN)/python -m pip install --quiet --no-deps -e .
 	$(BIN)/python -m ipykernel install --sys-prefix --name vfilc --display-name "vfilc (.venv)"
-	$(BIN)/python -c "from vfilc.determinism import main; main(['--kernel-spec', '$(KERNEL_DIR)'])"
+	$(BIN)/python -c "from vfilc.core.determinism import main; main(['--kernel-spec', '$(KERNEL_DIR)'])"
 	@touch $@
 
 reproduce: $(STAMP)
-	$(BIN)/python -m vfilc.reproduce all --profile "$(PROFILE)" --workers "$(WORKERS)" --address "$(ADDRESS)"
+	$(BIN)/python -m vfilc.book.reproduce all --profile "$(PROFILE)" --workers "$(WORKERS)" --address "$(ADDRESS)"
 
 chapters: $(STAMP)
-	$(BIN)/python -m vfilc.reproduce notebook notebooks/[0-9][0-9]_*.ipynb --profile "$(PROFILE)" --workers "$(WORKERS)" --address "$(ADDRESS)"
+	$(BIN)/python -m vfilc.book.reproduce notebook notebooks/[0-9][0-9]_*.ipynb --profile "$(PROFILE)" --workers "$(WORKERS)" --address "$(ADDRESS)"
 
 book: $(STAMP)
-	$(BIN)/python -m vfilc.reproduce book
+	$(BIN)/python -m vfilc.book.reproduce book
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -2,7 +2,7 @@
 
 Prints simulated seconds per wall second of
 
-- ``loop``: a demonstration of each task (:func:`vfilc.demos.run_demo`: the operator's hand,
+- ``loop``: a demonstration of each task (:func:`vfilc.runs.demos.run_demo`: the operator's hand,
   both arms' controllers, the servos, the task's checks and metrics, logging);
 - ``bare``: ``mj_step`` alone replaying the same actuator commands and operator torques from
   the same initial state (the same motion and contacts);
@@ -19,8 +19,9 @@ import time
 import mujoco
 import numpy as np
 
-from vfilc import control, demos, robot
-from vfilc.config import TASKS
+from vfilc.core.config import TASKS
+from vfilc.runs import demos
+from vfilc.sim import control, robot
 
 
 def demo_loop(task: str, seconds: float) -> tuple[float, float]:

@@ -3,13 +3,13 @@
 ``python benchmarks/bench_closed_loop.py`` prints, in one run:
 
 * per scene (every task and condition, follower alone with its objects): simulated seconds
-  per wall second of the whole closed loop (:func:`vfilc.experiment.run_iteration`: model
+  per wall second of the whole closed loop (:func:`vfilc.runs.experiment.run_iteration`: model
   steps at f_ref F/f0 of the task's fastest command, controller, servos, task checks,
   logging) and of bare ``mj_step`` replaying the very same actuator commands from the same
   initial state (so both simulate the same motion and contacts), and their ratio;
 * the model's step: the float32 numpy path against ``torch.nn.LSTM``, at 2 and 8 layers.
 
-The model is :class:`vfilc.scaling.SwingModel`: a real LSTM step of the profile's size whose
+The model is :class:`vfilc.runs.scaling.SwingModel`: a real LSTM step of the profile's size whose
 output is replaced by a swing of the measuring joint, so every iteration runs its full length.
 Each figure is the best of ``--repeat`` runs: other load on the machine only slows a run.
 """
@@ -28,11 +28,11 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from vfilc.config import PROFILES, TASKS  # noqa: E402
-from vfilc.experiment import run_iteration  # noqa: E402
-from vfilc.model import Normalizer, StepPredictor, VFILCNet  # noqa: E402
-from vfilc.scaling import SwingModel  # noqa: E402
-from vfilc.tasks import make_task  # noqa: E402
+from vfilc.core.config import PROFILES, TASKS  # noqa: E402
+from vfilc.learning.model import Normalizer, StepPredictor, VFILCNet  # noqa: E402
+from vfilc.runs.experiment import run_iteration  # noqa: E402
+from vfilc.runs.scaling import SwingModel  # noqa: E402
+from vfilc.sim.tasks import make_task  # noqa: E402
 
 
 def closed_loop(task: str, condition: str, layers: int, seconds: float) -> tuple[float, float]:

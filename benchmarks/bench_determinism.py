@@ -1,11 +1,12 @@
-"""What the CPU pins of vfilc.determinism cost: the same work pinned and unpinned, in one run.
+"""What the CPU pins of vfilc.core.determinism cost: the same work pinned and unpinned, in one run.
 
 Each measurement runs in a fresh process, alternately pinned (the project's default) and
 with ``VFILC_UNPINNED=1`` (every library picks its own kernels for this CPU), ``--repeat``
 times each; printed are the medians and the ratio pinned / unpinned.  Measured:
 
 * training: a 2-layer, 200-unit LSTM on six synthetic sequences, 3 epochs (torch, oneDNN, MKL);
-* the model step: 2 000 steps of :class:`vfilc.model.StepPredictor` (numba) on 2 and 8 layers;
+* the model step: 2 000 steps of :class:`vfilc.learning.step.StepPredictor` (numba) on 2 and
+  8 layers;
 * training with and without oneDNN's pin (``VFILC_PIN_TRAINING=0``), everything else pinned;
 * the 500 Hz loop: a 10 s wiping demonstration under bilateral control (MuJoCo, the compiled
   controller, servos and task checks).
@@ -26,14 +27,16 @@ CHILD = r"""
 import vfilc, json, sys, time
 import numpy as np, torch
 torch.set_num_threads(1)
-from vfilc import model
+from vfilc.learning import model
+from vfilc.learning import step
+from vfilc.learning import train
 kind = sys.argv[1]
 rng = np.random.default_rng(0)
 if kind == "train":
     ins = [rng.standard_normal((1000, 22)).cumsum(0) * 0.01 for _ in range(6)]
     outs = [rng.standard_normal((1000, 42)).cumsum(0) * 0.01 for _ in range(6)]
     t = time.perf_counter()
-    model.train(ins, outs, epochs=3, lr=1e-3, batch_size=5, window=300, num_layers=2,
+    train.train(ins, outs, epochs=3, lr=1e-3, batch_size=5, window=300, num_layers=2,
                 progress=False)
     print(json.dumps({"s": time.perf_counter() - t}))
 elif kind.startswith("step"):
@@ -42,7 +45,7 @@ elif kind.startswith("step"):
     net = model.VFILCNet(hidden=200, num_layers=layers)
     norm_in = model.Normalizer(np.zeros(22), np.ones(22))
     norm_out = model.Normalizer(np.zeros(42), np.ones(42))
-    p = model.StepPredictor(net, norm_in, norm_out)
+    p = step.StepPredictor(net, norm_in, norm_out)
     x = rng.standard_normal((2000, 22))
     p.step(x[0])
     t = time.perf_counter()
@@ -50,7 +53,7 @@ elif kind.startswith("step"):
         p.step(row)
     print(json.dumps({"s": (time.perf_counter() - t) / len(x)}))
 elif kind == "loop":
-    from vfilc.demos import run_demo
+    from vfilc.runs.demos import run_demo
     run_demo("wiping", "h15cm", 0.6, 0, 1.0)  # compiles the kernels
     t = time.perf_counter()
     run_demo("wiping", "h15cm", 0.6, 1, 10.0)
@@ -77,7 +80,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    print("cost of the CPU pins (vfilc.determinism): pinned / unpinned, medians of", args.repeat)
+    print(
+        "cost of the CPU pins (vfilc.core.determinism): pinned / unpinned, medians of", args.repeat
+    )
     print(f"{'measurement':<34} {'pinned':>10} {'unpinned':>10} {'ratio':>7}")
     for kind, label, _unit, scale in (
         ("train", "training, 3 epochs (s)", "s", 1.0),

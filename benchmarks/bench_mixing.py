@@ -20,8 +20,8 @@ import time
 import mujoco
 import numpy as np
 
-from vfilc import tasks
-from vfilc.control import AutonomousController
+from vfilc.sim import tasks
+from vfilc.sim.control import AutonomousController
 
 
 def bench(condition: str) -> dict[str, float]:

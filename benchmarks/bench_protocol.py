@@ -2,7 +2,7 @@
 
 ``python benchmarks/bench_protocol.py`` prints, in one run:
 
-* wall time of a sweep of benchmark trials (:mod:`vfilc.scaling`: real closed loop, a model
+* wall time of a sweep of benchmark trials (:mod:`vfilc.runs.scaling`: real closed loop, a model
   of the profile's size) at 1x, 2x and 4x the work on one worker, and the 4x sweep on two
   local worker processes and on a local Dask cluster of two: simulated seconds per wall
   second and the speed-up over one worker;
@@ -26,8 +26,8 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import pandas as pd  # noqa: E402
 
-from vfilc.config import DATA_DIR  # noqa: E402
-from vfilc.scaling import measure_scaling  # noqa: E402
+from vfilc.core.config import DATA_DIR  # noqa: E402
+from vfilc.runs.scaling import measure_scaling  # noqa: E402
 
 TARGETS = (  # (label, stages, limit in s)
     ("protocol simulation, stages 06-08", ("06_wiping", "07_mixing", "08_shaking"), 360.0),
@@ -70,7 +70,7 @@ def publish(table: pd.DataFrame) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from vfilc.plots import plot_scaling
+    from vfilc.book.plots import plot_scaling
 
     root = Path(__file__).resolve().parents[1]
     dest = root / "book" / "_static" / "bench"

@@ -1,4 +1,4 @@
-"""Cost of the rollout videos (vfilc.video): render, text, encode, file size, per GL backend.
+"""Cost of the rollout videos (vfilc.media.render): render, text, encode, file size, per GL backend.
 
 Makes the two kinds of clip the task chapters show, from states made here without the
 learned model (so it runs on a fresh clone in seconds):
@@ -10,7 +10,7 @@ learned model (so it runs on a fresh clone in seconds):
   (VIDEO_DEMO_SIZE), leader and follower labelled;
 
 and also records one second of the autonomous scene stepped with zero control through
-:class:`~vfilc.video.RolloutRecorder`, saved and loaded again (the path a run takes).
+:class:`~vfilc.sim.rollout.RolloutRecorder`, saved and loaded again (the path a run takes).
 
 Each backend runs in its own process (MUJOCO_GL is read when mujoco is imported) with
 llvmpipe on one thread (LP_NUM_THREADS=1) and x264 on one thread, and prints per frame
@@ -42,9 +42,9 @@ def _operator_rollout(env, frequency: float, seconds: float, t0: float):
     """States of ``env`` with its arm(s) on the operator's trajectory from ``t0``."""
     import numpy as np
 
-    from vfilc import video
-    from vfilc.config import VIDEO_FPS
-    from vfilc.robot import set_posture
+    from vfilc.core.config import VIDEO_FPS
+    from vfilc.sim import rollout
+    from vfilc.sim.robot import set_posture
 
     traj = env.operator_trajectory(frequency, 0)
     times = np.arange(round(seconds * VIDEO_FPS)) / VIDEO_FPS
@@ -55,19 +55,19 @@ def _operator_rollout(env, frequency: float, seconds: float, t0: float):
             if arm is not None:
                 set_posture(env.model, env.data, arm, q)
         qpos.append(env.data.qpos.copy())
-    return video.Rollout.from_model(env.model, times, np.array(qpos))
+    return rollout.Rollout.from_model(env.model, times, np.array(qpos))
 
 
 def _zero_control_rollout(env, seconds: float):
     """One run of ``env`` stepped with zero control, recorded as a run would record it."""
     import mujoco
 
-    from vfilc import video
+    from vfilc.sim import rollout
 
     env.reset(0)
     m, d = env.model, env.data
     d.ctrl[:] = 0.0
-    rec = video.RolloutRecorder(m)
+    rec = rollout.RolloutRecorder(m)
     rec.record(d.time, d.qpos)
     for _ in range(round(seconds / m.opt.timestep)):
         mujoco.mj_step(m, d)
@@ -76,9 +76,10 @@ def _zero_control_rollout(env, seconds: float):
 
 
 def child(seconds: float) -> None:
-    from vfilc import video
-    from vfilc.config import VIDEO_DEMO_SIZE, VIDEO_PANEL_SIZE
-    from vfilc.tasks import make_task
+    from vfilc.core.config import VIDEO_DEMO_SIZE, VIDEO_PANEL_SIZE
+    from vfilc.media import mp4, render
+    from vfilc.sim import rollout
+    from vfilc.sim.tasks import make_task
 
     backend = os.environ["MUJOCO_GL"]
     out = Path(tempfile.mkdtemp(prefix="bench_video_"))
@@ -89,41 +90,41 @@ def child(seconds: float) -> None:
     fast = _operator_rollout(auto, 1.4, seconds, start)
     both = _operator_rollout(demo, 1.0, seconds, start)
     zero = _zero_control_rollout(auto, 1.0)
-    video.save_rollout(out / "zero.npz", zero)
-    zero = video.load_rollout(out / "zero.npz", auto.model)
+    rollout.save_rollout(out / "zero.npz", zero)
+    zero = rollout.load_rollout(out / "zero.npz", auto.model)
 
     t = time.perf_counter()
-    with video.SceneRenderer(auto, VIDEO_PANEL_SIZE) as r:
+    with render.SceneRenderer(auto, VIDEO_PANEL_SIZE) as r:
         r.set_state(slow.qpos[0], slow.body_pos, slow.body_quat)
-        r.render(video.task_camera(auto))
+        r.render(render.task_camera(auto))
     print(f"[{backend}] renderer start + first frame: {time.perf_counter() - t:.2f} s")
 
-    cam = video.task_camera(auto)
+    cam = render.task_camera(auto)
     clips = {
         "pair": [
-            video.Panel(auto, slow, "VFIL, iteration 1", cam, note="f_res 1.00 Hz"),
-            video.Panel(auto, fast, "VFILC, iteration 10", cam, note="f_res 1.40 Hz"),
+            render.Panel(auto, slow, "VFIL, iteration 1", cam, note="f_res 1.00 Hz"),
+            render.Panel(auto, fast, "VFILC, iteration 10", cam, note="f_res 1.40 Hz"),
         ],
         "demo": [
-            video.Panel(
+            render.Panel(
                 demo,
                 both,
                 "demonstration, bilateral control",
-                video.bilateral_camera(demo),
+                render.bilateral_camera(demo),
                 note="metronome 1.00 Hz",
-                labels=video.arm_labels(demo),
+                labels=render.arm_labels(demo),
             )
         ],
-        "zero": [video.Panel(auto, zero, "zero control, 1 s", cam)],
+        "zero": [render.Panel(auto, zero, "zero control, 1 s", cam)],
     }
     sizes = {"pair": VIDEO_PANEL_SIZE, "demo": VIDEO_DEMO_SIZE, "zero": VIDEO_PANEL_SIZE}
     cost = {}
     for name, panels in clips.items():
         wall, cpu = time.perf_counter(), _cpu()
-        v = video.render_video(panels, out / f"{name}.mp4", size=sizes[name])
+        v = render.render_video(panels, out / f"{name}.mp4", size=sizes[name])
         wall = time.perf_counter() - wall
         own, kids = (b - a for a, b in zip(cpu, _cpu(), strict=True))
-        info = video.mp4_info(v.path)
+        info = mp4.mp4_info(v.path)
         cost[name] = own + kids
         print(
             f"[{backend}] {name}: {v.width}x{v.height}, {v.n_frames} frames "

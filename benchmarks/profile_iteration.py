@@ -2,7 +2,7 @@
 
 ``python benchmarks/profile_iteration.py [task]`` runs one 15 s iteration of ``task``
 (default wiping) at its fastest command with the newest trained VFILC model under
-``data/models`` (without one, with :class:`vfilc.scaling.SwingModel`, which costs the same)
+``data/models`` (without one, with :class:`vfilc.runs.scaling.SwingModel`, which costs the same)
 inside cProfile, and prints the share of the wall time of the physics, the controller and
 servos, the task's checks, the model's steps and the loop itself.
 """
@@ -18,10 +18,10 @@ from pathlib import Path
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-from vfilc.config import DATA_DIR, PROFILES, check_task  # noqa: E402
-from vfilc.experiment import run_iteration  # noqa: E402
-from vfilc.scaling import SwingModel  # noqa: E402
-from vfilc.tasks import make_task  # noqa: E402
+from vfilc.core.config import DATA_DIR, PROFILES, check_task  # noqa: E402
+from vfilc.runs.experiment import run_iteration  # noqa: E402
+from vfilc.runs.scaling import SwingModel  # noqa: E402
+from vfilc.sim.tasks import make_task  # noqa: E402
 
 #: (label, file suffix, function name) of the parts reported, by own time
 PARTS = (
@@ -37,7 +37,7 @@ def main(task: str = "wiping") -> None:
     spec = check_task(task)
     models = sorted((DATA_DIR / "models" / f"{spec.name}_vfilc").glob("*/model.pt"))
     if models:
-        from vfilc.learning import load_task_model
+        from vfilc.learning.training import load_task_model
 
         path = max(models, key=lambda p: p.stat().st_mtime)
         predictor, _ = load_task_model(Path(path))

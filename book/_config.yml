@@ -34,12 +34,12 @@ sphinx:
     # myst-nb's default would render it as CommonMark and leave pipes and dollars.
     nb_render_markdown_format: myst
     # What a chapter writes to stderr (progress bars, warnings) stays out of the book;
-    # `vfilc.reproduce` prints it on the console instead.
+    # `vfilc.book.reproduce` prints it on the console instead.
     nb_output_stderr: remove
     bibtex_reference_style: author_year
     nitpicky: true
     html_show_copyright: false
     html_static_path: ["_static"]
-    # MathJax is served from the book itself (copied in by vfilc.reproduce), so
+    # MathJax is served from the book itself (copied in by vfilc.book.reproduce), so
     # the formulas render offline too.
     mathjax_path: mathjax/tex-mml-chtml.js

@@ -4,7 +4,7 @@ Run by tests/test_determinism.py in fresh processes, under different hash seeds 
 different CPU-dispatch settings: for each task, two demonstrations, a model trained on
 them for a few epochs, and a trial of two iterations with that model.  Whatever the
 process's environment asked of torch, MKL, oneDNN, numba and numpy, the hashes must be the
-same (``vfilc.determinism`` pins them); ``--train-only`` stops after the first training.
+same (``vfilc.core.determinism`` pins them); ``--train-only`` stops after the first training.
 
 ``vfilc`` is imported first, as every entry point of the project does, so that its pins
 are in force before numpy, torch or numba load.
@@ -40,11 +40,11 @@ def main(root: str, train_only: bool) -> None:
     os.environ["VFILC_DATA"] = root
     import torch
 
-    from vfilc import learning
-    from vfilc.config import PROFILES
-    from vfilc.demos import record_demo
-    from vfilc.experiment import TrialSpec, run_trial
-    from vfilc.model import load_model
+    from vfilc.core.config import PROFILES
+    from vfilc.learning import training as learning
+    from vfilc.learning.model import load_model
+    from vfilc.runs.demos import record_demo
+    from vfilc.runs.experiment import TrialSpec, run_trial
 
     out: dict[str, object] = {"torch_capability": torch.backends.cpu.get_cpu_capability()}
     learning.DATA_DIR = Path(root)

@@ -11,15 +11,15 @@ import sys
 import time
 from pathlib import Path
 
-from vfilc.cache import Store
-from vfilc.parallel import make_executor, run_sweep, trial_name
-from vfilc.sweeps import toy_specs, toy_trial
+from vfilc.core.cache import Store
+from vfilc.core.parallel import make_executor, run_sweep, trial_name
+from vfilc.ilc.sweeps import toy_specs, toy_trial
 
 SPECS = toy_specs((0.6, 1.4), ("basic", "large_kd"), 2, 4, seed=3)
 
 
 def store(root: Path) -> Store:
-    return Store.for_config(root / "data", "toy_sweep", {"sweep": "toy"}, ["vfilc.sweeps"])
+    return Store.for_config(root / "data", "toy_sweep", {"sweep": "toy"}, ["vfilc.ilc.sweeps"])
 
 
 def slow_trial(spec: dict, marker_dir: str, delay: float) -> object:

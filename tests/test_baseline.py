@@ -1,4 +1,4 @@
-"""The fair baseline (vfilc.baseline): how the non-VFIL candidates are tried and chosen."""
+"""The fair baseline (vfilc.runs.baseline): how the non-VFIL candidates are tried and chosen."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import math
 import pandas as pd
 import pytest
 
-from vfilc import baseline
-from vfilc.config import PROFILES, TASKS, ConfigError
-from vfilc.experiment import protocol_specs
+from vfilc.core.config import PROFILES, TASKS, ConfigError
+from vfilc.runs import baseline
+from vfilc.runs.protocol import protocol_specs
 
 
 def _attempt(noise, f, success, f_res=math.nan):
@@ -77,7 +77,7 @@ def test_selection_runs_at_the_demonstrations_with_seeds_of_its_own():
 
 
 def test_profiles_try_the_label_noise_vfil_trains_with():
-    from vfilc.learning import schedule_for
+    from vfilc.learning.training import schedule_for
 
     for name, prof in PROFILES.items():
         assert schedule_for(prof).label_noise in prof.baseline_label_noise, name

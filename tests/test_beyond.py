@@ -15,7 +15,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vfilc.beyond import (
+from vfilc.core.config import BEYOND, D_FILTER_POLE, ConfigError
+from vfilc.ilc.extrapolation import extrapolation_commands
+from vfilc.runs.beyond import (
     CycleTrial,
     cycle_periods,
     d_filter_specs,
@@ -23,9 +25,7 @@ from vfilc.beyond import (
     local_slopes,
     run_cycle_trial,
 )
-from vfilc.config import BEYOND, D_FILTER_POLE, ConfigError
-from vfilc.experiment import protocol_specs
-from vfilc.extrapolation import extrapolation_commands
+from vfilc.runs.protocol import protocol_specs
 
 MODELS = {"vfilc": "v.pt", "non_vfil": "n.pt"}
 
@@ -90,7 +90,7 @@ def test_offline_cycles_of_a_saved_trajectory():
 def tiny_model(tmp_path_factory) -> str:
     import torch
 
-    from vfilc.model import N_INPUTS, N_OUTPUTS, Normalizer, VFILCNet, save_model
+    from vfilc.learning.model import N_INPUTS, N_OUTPUTS, Normalizer, VFILCNet, save_model
 
     torch.manual_seed(5)
     net = VFILCNet(hidden=16, num_layers=1)

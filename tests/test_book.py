@@ -6,9 +6,9 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from vfilc.book import PAPER_FIGURES, _check_caption, figure_problems, stderr_outputs
-from vfilc.config import ConfigError
-from vfilc.reproduce import source_notebooks
+from vfilc.book.checks import PAPER_FIGURES, _check_caption, figure_problems, stderr_outputs
+from vfilc.book.reproduce import source_notebooks
+from vfilc.core.config import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = next(
@@ -121,7 +121,7 @@ def test_every_figure_is_drawn_through_the_caption_mechanism(path):
     }
     drawn = []
     for c in code:
-        assert "plt.show()" not in c.source, "every figure goes through vfilc.book.figure"
+        assert "plt.show()" not in c.source, "every figure goes through vfilc.book.checks.figure"
         keys = _FIGURE_CALL.findall(c.source)
         if keys:
             assert {"remove-output", "hide-input"} <= set(c.metadata.get("tags", []))
@@ -151,16 +151,16 @@ def test_long_stages_run_without_progress_bars(path):
 
 
 def test_the_glossary_defines_every_failure_the_code_can_report():
-    from vfilc.config import TASKS
-    from vfilc.tasks.base import TaskEnv
+    from vfilc.core.config import TASKS
+    from vfilc.sim.tasks.base import TaskEnv
 
     terms = _glossary_terms()
     failures = {f for spec in TASKS.values() for f in spec.failure_criteria}
-    from vfilc.tasks import MixingEnv, ShakingEnv, WipingEnv
+    from vfilc.sim.tasks import MixingEnv, ShakingEnv, WipingEnv
 
     for cls in (TaskEnv, WipingEnv, MixingEnv, ShakingEnv):  # each task may add failures of its own
         failures |= set(cls.TICK_FAILURES)
-    from vfilc.ilc import REFERENCE_FAILURE
+    from vfilc.ilc.law import REFERENCE_FAILURE
 
     failures |= {"not_measurable", REFERENCE_FAILURE}  # run_iteration's and run_ilc's own
     assert failures <= terms, failures - terms  # "unstable: <why>" is listed as unstable

@@ -15,18 +15,18 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-import vfilc.cache as cache
-from vfilc.cache import Store, StoreError, canonical_json, code_key, config_key
-from vfilc.config import PROFILES, ConfigError, Gains
-from vfilc.toyplant import SaturatingPlant, toy_sweep
+import vfilc.core.cache as cache
+from vfilc.core.cache import Store, StoreError, canonical_json, code_key, config_key
+from vfilc.core.config import PROFILES, ConfigError, Gains
+from vfilc.ilc.toyplant import SaturatingPlant, toy_sweep
 
 # --- config_key -----------------------------------------------------------------
 
 CONFIG_SRC = """
 from pathlib import Path
 import numpy as np
-from vfilc.config import Gains, PROFILES
-from vfilc.cache import config_key
+from vfilc.core.config import Gains, PROFILES
+from vfilc.core.cache import config_key
 config = {
     "gains": Gains(0.25, 0.5, 0.25),
     "profile": PROFILES["ci"],
@@ -114,12 +114,13 @@ def test_config_key_changes_with_any_field(config, new, data):
 
 
 def test_code_key_follows_the_source(tmp_path, monkeypatch):
-    import vfilc.ilc
-    import vfilc.toyplant
+    import vfilc.ilc.law
+    import vfilc.ilc.toyplant
 
-    assert code_key(vfilc.ilc) == code_key("vfilc.ilc")
-    assert code_key("vfilc.ilc", "vfilc.toyplant") == code_key(vfilc.toyplant, vfilc.ilc)
-    assert code_key("vfilc.ilc") != code_key("vfilc.toyplant")
+    assert code_key(vfilc.ilc.law) == code_key("vfilc.ilc.law")
+    by_name = code_key("vfilc.ilc.law", "vfilc.ilc.toyplant")
+    assert by_name == code_key(vfilc.ilc.toyplant, vfilc.ilc.law)
+    assert code_key("vfilc.ilc.law") != code_key("vfilc.ilc.toyplant")
 
     mod = tmp_path / "vfilc_tmp_mod.py"
     mod.write_text("X = 1\n")
@@ -143,11 +144,11 @@ def table() -> pd.DataFrame:
 
 def test_store_round_trip_and_manifest(tmp_path, table):
     cfg = {"f_cmds": (0.6, 1.4), "gains": Gains(0.25, 0.5, 0.25)}
-    store = Store.for_config(tmp_path, "toy", cfg, ["vfilc.toyplant", "vfilc.ilc"])
+    store = Store.for_config(tmp_path, "toy", cfg, ["vfilc.ilc.toyplant", "vfilc.ilc.law"])
     assert store.path == tmp_path / "toy" / store.key
     man = store.manifest()
     assert man["stage"] == "toy" and man["key"] == store.key
-    assert man["code_key"] == code_key("vfilc.toyplant", "vfilc.ilc")
+    assert man["code_key"] == code_key("vfilc.ilc.toyplant", "vfilc.ilc.law")
     assert man["config"] == json.loads(canonical_json(cfg))
     assert man["created_utc"].endswith("+00:00")
 
@@ -160,16 +161,16 @@ def test_store_round_trip_and_manifest(tmp_path, table):
     assert store.load_json("summary") == {"n": 3, "f": [0.5, 1.0]}
 
     # reopening the same key finds the same results and keeps the creation time
-    again = Store.for_config(tmp_path, "toy", cfg, ["vfilc.toyplant", "vfilc.ilc"])
+    again = Store.for_config(tmp_path, "toy", cfg, ["vfilc.ilc.toyplant", "vfilc.ilc.law"])
     assert again.path == store.path and again.created_utc == store.created_utc
     pd.testing.assert_frame_equal(again.load("t"), table)
 
 
 def test_different_config_or_code_is_a_different_folder(tmp_path, monkeypatch):
-    a = Store.for_config(tmp_path, "toy", {"n": 1}, ["vfilc.ilc"])
-    b = Store.for_config(tmp_path, "toy", {"n": 2}, ["vfilc.ilc"])
-    c = Store.for_config(tmp_path, "toy", {"n": 1}, ["vfilc.toyplant"])
-    d = Store.for_config(tmp_path, "other", {"n": 1}, ["vfilc.ilc"])
+    a = Store.for_config(tmp_path, "toy", {"n": 1}, ["vfilc.ilc.law"])
+    b = Store.for_config(tmp_path, "toy", {"n": 2}, ["vfilc.ilc.law"])
+    c = Store.for_config(tmp_path, "toy", {"n": 1}, ["vfilc.ilc.toyplant"])
+    d = Store.for_config(tmp_path, "other", {"n": 1}, ["vfilc.ilc.law"])
     assert len({a.path, b.path, c.path, d.path}) == 4
     a.save_json("r", 1)
     assert not b.has("r") and not c.has("r")
@@ -247,7 +248,7 @@ def test_missing_result_and_bad_names(tmp_path):
 
 
 def test_a_reused_stage_says_so():
-    from vfilc.cache import describe_reuse
+    from vfilc.core.cache import describe_reuse
 
     assert describe_reuse(0, 36, "demonstrations", "generated", 0.4) == (
         "all 36 demonstrations reused from cache"

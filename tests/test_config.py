@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from vfilc.config import (
+from vfilc.core.config import (
     GAIN_SETS,
     TASKS,
     ConfigError,
@@ -86,7 +86,7 @@ def test_positive_int_check(x):
 
 
 def test_profiles_and_what_they_train_with():
-    from vfilc.config import PROFILES
+    from vfilc.core.config import PROFILES
 
     assert set(PROFILES) == {"ci", "full", "paper"}
     paper = PROFILES["paper"]
@@ -98,7 +98,7 @@ def test_profiles_and_what_they_train_with():
 def test_device_resolution(monkeypatch):
     import torch
 
-    from vfilc.config import resolve_device
+    from vfilc.core.config import resolve_device
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
     assert resolve_device("auto") == "cpu" and resolve_device("cpu") == "cpu"
@@ -112,7 +112,7 @@ def test_device_resolution(monkeypatch):
 
 @pytest.mark.parametrize("bad", [0, -1, 1.0, True, "2", None])
 def test_workers_check(bad):
-    from vfilc.config import check_workers
+    from vfilc.core.config import check_workers
 
     assert check_workers(3) == 3
     with pytest.raises(ConfigError, match="workers"):

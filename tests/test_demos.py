@@ -24,8 +24,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vfilc import demos, tasks
-from vfilc.config import LEARNED_JOINTS, PROFILES, ConfigError
+from vfilc.core.config import LEARNED_JOINTS, PROFILES, ConfigError
+from vfilc.runs import demos
+from vfilc.sim import tasks
 
 TINY = dataclasses.replace(PROFILES["ci"], name="tiny", demo_s=1.0)
 TINY2 = dataclasses.replace(PROFILES["ci"], name="tiny", demo_s=1.2)
@@ -89,7 +90,7 @@ def test_generate_write_reuse_regenerate(tmp_path, monkeypatch) -> None:
     files = sorted(p.name for p in folder.glob("shaking_*.parquet"))
     assert files == sorted(index["file"])
     # the states of the chapter's video demonstration, and of none other
-    from vfilc.video import load_rollout
+    from vfilc.sim.rollout import load_rollout
 
     shown = demos.video_demo("shaking", TINY)
     assert [p.name for p in folder.glob("*.npz")] == [f"{shown.demo_id}_states.npz"]
@@ -139,7 +140,7 @@ def test_generate_write_reuse_regenerate(tmp_path, monkeypatch) -> None:
 
 
 def test_config_hash_covers_the_configuration(monkeypatch) -> None:
-    from vfilc import config
+    from vfilc.core import config
 
     before = demos.config_hash("wiping", "ci")
     assert before == demos.config_hash("wiping", "ci")

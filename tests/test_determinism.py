@@ -6,7 +6,7 @@ state.  Two machines are played on one: the second process asks every library fo
 kernels than the first (torch's default kernels instead of the machine's best, MKL's AVX2
 branch instead of its own choice, numba compiling for the generic or the host CPU, numpy
 with or without its AVX-512 loops), as another CPU would have them pick.
-``vfilc.determinism`` pins every one of these choices, so the two must agree; with the pins
+``vfilc.core.determinism`` pins every one of these choices, so the two must agree; with the pins
 off (``VFILC_UNPINNED=1``) the same two settings give other weights, which shows that the
 test can tell.  oneDNN's training kernels are pinned too (by default); with
 ``VFILC_PIN_TRAINING=0`` they are left to the CPU, and the same two machines then train
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from vfilc.determinism import PIN_TRAINING_VAR, PINNED_ENV, TRAINING_ENV, UNPIN_VAR
+from vfilc.core.determinism import PIN_TRAINING_VAR, PINNED_ENV, TRAINING_ENV, UNPIN_VAR
 
 HERE = Path(__file__).resolve().parent
 
@@ -107,7 +107,7 @@ def test_a_process_that_loaded_numpy_first_refuses_to_produce_results():
     code = (
         "import numpy, numba\n"
         "import vfilc\n"
-        "from vfilc.demos import run_demo\n"
+        "from vfilc.runs.demos import run_demo\n"
         "run_demo('shaking', 'water10ml', 1.0, 0, 1.0)\n"
     )
     done = subprocess.run(

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from vfilc.config import ConfigError
-from vfilc.experiment import ModelLeader, model_step_ticks, sampling_hz
+from vfilc.core.config import ConfigError
+from vfilc.runs.experiment import ModelLeader, model_step_ticks, sampling_hz
 
 
 class Counter:
@@ -165,7 +165,7 @@ class Replay(Counter):
 
     def step(self, x):
         super().step(x)
-        from vfilc.config import HOME_POSTURE
+        from vfilc.core.config import HOME_POSTURE
 
         phase = 2 * np.pi * self.f0 * (self.k - 1) / 25.0
         y = np.zeros(42)
@@ -180,8 +180,8 @@ class ArmOnlyEnv:
     per-tick check is the simulation's own fault check."""
 
     def __init__(self):
-        from vfilc.config import TASKS
-        from vfilc.robot import load_follower_scene
+        from vfilc.core.config import TASKS
+        from vfilc.sim.robot import load_follower_scene
 
         self.spec = TASKS["wiping"]  # f0 = 0.6 Hz, frequency measured on J2
         self.scene = load_follower_scene()
@@ -189,13 +189,13 @@ class ArmOnlyEnv:
     def reset(self, seed):
         import mujoco
 
-        from vfilc.robot import set_posture
+        from vfilc.sim.robot import set_posture
 
         mujoco.mj_resetData(self.scene.model, self.scene.data)
         set_posture(self.scene.model, self.scene.data, self.scene.follower)
 
     def tick(self):
-        from vfilc.experiment import simulation_fault
+        from vfilc.sim.tasks.base import simulation_fault
 
         return simulation_fault(self.scene.model, self.scene.data)
 
@@ -210,7 +210,7 @@ class ArmOnlyEnv:
 @pytest.mark.slow
 @pytest.mark.parametrize("f_ref", [0.6, 1.2])
 def test_vfilc_replay_through_the_follower_moves_at_f_ref(f_ref):
-    from vfilc.experiment import TRAJECTORY_COLUMNS, run_iteration
+    from vfilc.runs.experiment import TRAJECTORY_COLUMNS, run_iteration
 
     it = run_iteration(ArmOnlyEnv(), Replay(0.6), "vfilc", f_ref, f_ref, seed=0, duration_s=6.0)
     assert it.failure == ""
@@ -221,7 +221,7 @@ def test_vfilc_replay_through_the_follower_moves_at_f_ref(f_ref):
 
 @pytest.mark.slow
 def test_non_vfil_replay_stays_at_the_trained_speed():
-    from vfilc.experiment import run_iteration
+    from vfilc.runs.experiment import run_iteration
 
     it = run_iteration(ArmOnlyEnv(), Replay(0.6), "non_vfil", 1.2, 1.2, seed=0, duration_s=6.0)
     assert it.f_res == pytest.approx(0.6, rel=0.02)  # 25 Hz clock: the motion is not sped up
@@ -247,7 +247,7 @@ class FlakyEnv(ArmOnlyEnv):
 def test_trial_table_follows_equation_1_with_failed_attempts_skipped(tmp_path):
     import pandas as pd
 
-    from vfilc.experiment import TrialSpec, ilc_violations, run_trial
+    from vfilc.runs.experiment import TrialSpec, ilc_violations, run_trial
 
     spec = TrialSpec(
         "wiping", "vfilc", "h10cm", 1.2, "basic", 0, 3, 2, "unused", 7,
@@ -282,8 +282,8 @@ def test_trial_table_follows_equation_1_with_failed_attempts_skipped(tmp_path):
         f_ref = table[(table.iteration == i) & (table.attempt == a)].f_ref.iloc[0]
         assert np.diff(s.t).mean() == pytest.approx(0.6 / (25 * f_ref), rel=2e-3)
     # and the states of every attempt, for the videos
-    from vfilc.experiment import states_path
-    from vfilc.video import load_rollout
+    from vfilc.runs.experiment import states_path
+    from vfilc.sim.rollout import load_rollout
 
     for i, a in [(1, 0), (2, 0), (2, 1), (3, 0)]:
         ro = load_rollout(states_path(spec, i, a), env.scene.model)
@@ -292,7 +292,7 @@ def test_trial_table_follows_equation_1_with_failed_attempts_skipped(tmp_path):
 
 @pytest.mark.slow
 def test_non_vfil_trial_is_one_iteration_at_the_command(tmp_path):
-    from vfilc.experiment import TrialSpec, run_trial
+    from vfilc.runs.experiment import TrialSpec, run_trial
 
     spec = TrialSpec("wiping", "non_vfil", "h15cm", 1.4, "basic", 1, 10, 2, "unused", 3)
     table = run_trial(spec, env=ArmOnlyEnv(), predictor=Replay(0.6, amp=0.1))
@@ -302,7 +302,7 @@ def test_non_vfil_trial_is_one_iteration_at_the_command(tmp_path):
 
 
 def test_trial_spec_refuses_bad_input():
-    from vfilc.experiment import TrialSpec
+    from vfilc.runs.experiment import TrialSpec
 
     with pytest.raises(ConfigError, match="condition"):
         TrialSpec("wiping", "vfilc", "salt", 1.0, "basic", 0, 3, 2, "m", 0)
@@ -318,7 +318,7 @@ def test_trial_spec_refuses_bad_input():
 
 
 def test_protocol_follows_the_paper_counts():
-    from vfilc.experiment import protocol_specs
+    from vfilc.runs.protocol import protocol_specs
 
     models = {"vfilc": "a.pt", "non_vfil": "b.pt"}
     wiping = protocol_specs("wiping", "full", models)
@@ -361,7 +361,7 @@ def test_warmup_feeds_the_rest_before_the_first_step():
 def test_simulation_faults_are_named():
     import mujoco
 
-    from vfilc.experiment import simulation_fault
+    from vfilc.sim.tasks.base import simulation_fault
 
     env = ArmOnlyEnv()
     env.reset(0)
@@ -379,7 +379,7 @@ def test_simulation_faults_are_named():
 
 @pytest.mark.slow
 def test_an_unstable_iteration_is_a_failure_and_the_trial_goes_on():
-    from vfilc.experiment import TrialSpec, run_trial
+    from vfilc.runs.experiment import TrialSpec, run_trial
 
     env = ArmOnlyEnv()
 
@@ -410,7 +410,7 @@ def test_an_unstable_iteration_is_a_failure_and_the_trial_goes_on():
 
 
 def test_ablation_runs_the_same_trials_on_each_plant():
-    from vfilc.experiment import ABLATION_PLANTS, ablation_specs, protocol_specs
+    from vfilc.runs.protocol import ABLATION_PLANTS, ablation_specs, protocol_specs
 
     specs = ablation_specs("wiping", "ci", "m.pt")
     by_plant = {p: [s for s in specs if s.plant == p] for p in ABLATION_PLANTS}

@@ -6,14 +6,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vfilc.config import ConfigError
-from vfilc.extrapolation import (
+from vfilc.core.config import ConfigError
+from vfilc.ilc.extrapolation import (
     estimate_slope,
     extrapolation_grid,
     extrapolation_summary,
     probe_slope,
 )
-from vfilc.ilc import ilc_references
+from vfilc.ilc.law import ilc_references
 
 S, B = 0.7, 0.3  # the stand-in's slope and intercept: f_res = S f_ref + B
 
@@ -184,8 +184,8 @@ def test_slope_bad_input():
 
 
 def test_commands_per_task_and_profile():
-    from vfilc.config import TASKS
-    from vfilc.extrapolation import extrapolation_commands
+    from vfilc.core.config import TASKS
+    from vfilc.ilc.extrapolation import extrapolation_commands
 
     ranges = {"wiping": (0.3, 2.0), "mixing": (0.3, 1.4), "shaking": (0.5, 2.6)}  # issue 13
     for task, (lo, hi) in ranges.items():
@@ -209,7 +209,7 @@ def test_vfilc_alone_and_bad_methods():
 
 
 def test_following_range_by_hand():
-    from vfilc.extrapolation import following_range
+    from vfilc.ilc.extrapolation import following_range
 
     # vfil follows at 0.5, 0.6 and 1.0 (5 %); the longest neighbouring run is 0.5-0.6
     rows = []
@@ -223,7 +223,7 @@ def test_following_range_by_hand():
 
 
 def test_toy_factory_plugs_into_the_grid():
-    from vfilc.toyplant import task_stand_ins, toy_plant_factory
+    from vfilc.ilc.toyplant import task_stand_ins, toy_plant_factory
 
     att = extrapolation_grid(toy_plant_factory("wiping", seed=3), (0.6, 1.8), 3, 4)
     again = extrapolation_grid(toy_plant_factory("wiping", seed=3), (0.6, 1.8), 3, 4)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from vfilc.frequency import measure_frequency
+from vfilc.ilc.frequency import measure_frequency
 
 
 def _t(seconds, hz=500):

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from vfilc.config import ConfigError, Gains
-from vfilc.ilc import (
+from vfilc.core.config import ConfigError, Gains
+from vfilc.ilc.law import (
     REFERENCE_FAILURE,
     FrequencyILC,
     ilc_reference,
@@ -130,7 +130,7 @@ def test_basic_gains_have_a_root_at_minus_one_where_the_plant_tracks_one_to_one(
     """Hand-computed: the error recursion's polynomial is
     z^3 - (1 - sK) z^2 - s(Kp + 2Kd) z + sKd with K = Kp + Ki + Kd; for the basic gains
     (0.25, 0.5, 0.25) at s = 1 that is z^3 - 0.75 z + 0.25 = (z + 1)(z - 0.5)^2."""
-    from vfilc.ilc import dominant_root, spectral_radius
+    from vfilc.ilc.law import dominant_root, spectral_radius
 
     z = dominant_root("basic", 1.0)
     # z^3 - 0.75 z + 0.25 = (z + 1)(z - 0.5)^2: a root at -1 and a double root at 0.5

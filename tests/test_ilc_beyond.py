@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from vfilc.config import D_FILTER_POLE, PER_CYCLE_GAINS, ConfigError, Gains, check_gains
-from vfilc.ilc import (
+from vfilc.core.config import D_FILTER_POLE, PER_CYCLE_GAINS, ConfigError, Gains, check_gains
+from vfilc.ilc.law import (
     FrequencyILC,
     PerCycleILC,
     cycle_recursion_matrix,

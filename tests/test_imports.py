@@ -88,9 +88,9 @@ def test_cycle_finder_on_hand_made_graphs() -> None:
 
 def test_graph_sees_function_level_and_absolute_imports() -> None:
     graph = import_graph()
-    assert "vfilc.config" in graph["vfilc.learning"]
-    assert "vfilc.config" in graph["vfilc.demos"]  # `from vfilc import config`
-    assert "vfilc.parallel" in graph["vfilc.learning"]  # imported inside train_all
+    assert "vfilc.core.config" in graph["vfilc.learning.training"]
+    assert "vfilc.core.config" in graph["vfilc.runs.demos"]  # `from vfilc import config`
+    assert "vfilc.core.parallel" in graph["vfilc.learning.training"]  # imported inside train_all
 
 
 def test_no_import_cycle() -> None:

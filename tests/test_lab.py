@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from vfilc.reproduce import source_notebooks
+from vfilc.book.reproduce import source_notebooks
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -6,10 +6,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vfilc import learning
-from vfilc.config import LEARNED_JOINTS, PROFILES, WARMUP_STEPS, ConfigError
-from vfilc.frequency import measure_frequency
-from vfilc.model import INPUT_NAMES, OUTPUT_NAMES, load_task_model
+from vfilc.core.config import LEARNED_JOINTS, PROFILES, WARMUP_STEPS, ConfigError
+from vfilc.ilc.frequency import measure_frequency
+from vfilc.learning import training as learning
+from vfilc.learning.model import INPUT_NAMES, OUTPUT_NAMES
+from vfilc.learning.step import load_task_model
+from vfilc.runs import replay
 
 
 def fake_demo(f, seconds=12.0, hz=500):
@@ -87,7 +89,7 @@ def test_missing_columns_and_missing_index_are_named(tmp_path, monkeypatch):
     with pytest.raises(ConfigError, match="lacks columns"):
         learning.demo_matrix(pd.DataFrame({"t": [0.0]}))
     monkeypatch.setattr(learning, "DATA_DIR", tmp_path)
-    with pytest.raises(FileNotFoundError, match=r"index.parquet.*vfilc.demos --task mixing"):
+    with pytest.raises(FileNotFoundError, match=r"index.parquet.*vfilc.runs.demos --task mixing"):
         learning.load_demos("mixing")
 
 
@@ -124,13 +126,13 @@ def test_every_sequence_begins_with_the_same_rest():
 
 def test_sequence_replay_returns_the_recorded_next_samples():
     outs = np.arange(5 * 42, dtype=float).reshape(5, 42)
-    replay = learning.SequenceReplay(outs)
-    got = [replay.step(np.zeros(22))[0] for _ in range(6)]
+    rep = replay.SequenceReplay(outs)
+    got = [rep.step(np.zeros(22))[0] for _ in range(6)]
     assert got == [42.0, 84.0, 126.0, 168.0, 168.0, 168.0]  # then holds the last sample
-    replay.reset()
-    assert replay.step(np.zeros(22))[0] == 42.0
+    rep.reset()
+    assert rep.step(np.zeros(22))[0] == 42.0
     with pytest.raises(ConfigError, match="SequenceReplay"):
-        learning.SequenceReplay(np.zeros((1, 42)))
+        replay.SequenceReplay(np.zeros((1, 42)))
 
 
 def test_replay_picks_the_base_frequency_demo_and_refuses_what_is_missing(tmp_path, monkeypatch):
@@ -150,15 +152,15 @@ def test_replay_picks_the_base_frequency_demo_and_refuses_what_is_missing(tmp_pa
         seen.update(method=method, f_ref=f_ref, label=label)
         return "ran"
 
-    monkeypatch.setattr(learning, "run_iteration", fake_run)
-    assert learning.replay_demonstration("mixing", "salt_sugar", 1.0) == "ran"
+    monkeypatch.setattr(replay, "run_iteration", fake_run)
+    assert replay.replay_demonstration("mixing", "salt_sugar", 1.0) == "ran"
     _, outs = learning.sequences_from_demo(fake_demo(0.5), 0.5, "vfilc", 0.5)
     np.testing.assert_array_equal(seen["first"], outs[0][WARMUP_STEPS + 1])
     assert seen["condition"] == "salt_sugar" and seen["label"] == 1.0 and seen["f_ref"] == 1.0
     with pytest.raises(ConfigError, match="at 0.6 Hz"):
-        learning.replay_demonstration("mixing", "salt", 1.0, f_demo=0.6)
+        replay.replay_demonstration("mixing", "salt", 1.0, f_demo=0.6)
     with pytest.raises(ConfigError, match="condition"):
-        learning.replay_demonstration("mixing", "h10cm", 1.0)
+        replay.replay_demonstration("mixing", "h10cm", 1.0)
 
 
 # --- the paper's own schedule ------------------------------------------------------------
@@ -205,7 +207,7 @@ def test_one_epoch_of_the_paper_schedule_trains_on_the_cpu(tmp_path, monkeypatch
 
 
 def test_training_on_a_missing_gpu_is_refused():
-    from vfilc.model import train
+    from vfilc.learning.train import train
 
     ins, outs = _tiny_sequences(n=1)
     if not __import__("torch").cuda.is_available():
@@ -258,7 +260,7 @@ def test_train_all_estimates_then_says_what_it_reused(tmp_path, monkeypatch, cap
     assert not first.reused
     assert first.summary().startswith("3 models trained in ")
     # the non-VFIL candidates differ in their label noise alone, and it reached the training
-    from vfilc.model import load_model
+    from vfilc.learning.model import load_model
 
     meta = {k[2]: load_model(p)[3] for k, p in first.items() if k[1] == "non_vfil"}
     assert {n: m["schedule_label_noise"] for n, m in meta.items()} == {0.0: 0.0, 0.5: 0.5}

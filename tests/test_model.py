@@ -1,4 +1,4 @@
-"""Tests of vfilc.model: shapes, files, the numpy step, training, seeding and resuming."""
+"""Tests of vfilc.learning.model: shapes, files, the numpy step, training, seeding and resuming."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from vfilc.config import LEARNED_JOINTS, ConfigError
-from vfilc.model import (
+from vfilc.core.config import LEARNED_JOINTS, ConfigError
+from vfilc.learning.model import (
     DEFAULT_HIDDEN,
     DEFAULT_NUM_LAYERS,
     INPUT_NAMES,
@@ -18,12 +18,12 @@ from vfilc.model import (
     OUTPUT_NAMES,
     ModelFileError,
     Normalizer,
-    StepPredictor,
     VFILCNet,
     load_model,
     save_model,
-    train,
 )
+from vfilc.learning.step import StepPredictor
+from vfilc.learning.train import train
 
 SMALL = {"hidden": 16, "num_layers": 2}
 
@@ -118,9 +118,9 @@ def test_noise_floor_keeps_a_dithering_joint_from_dominating() -> None:
 
 
 def test_model_floors_follow_the_feature_names() -> None:
-    from vfilc.model import INPUT_NAMES, OUTPUT_NAMES, STD_FLOOR, _floors
+    from vfilc.learning.model import INPUT_NAMES, OUTPUT_NAMES, STD_FLOOR, std_floors
 
-    fin, fout = _floors(INPUT_NAMES), _floors(OUTPUT_NAMES)
+    fin, fout = std_floors(INPUT_NAMES), std_floors(OUTPUT_NAMES)
     assert fin[0] == STD_FLOOR["label"] == 1.0  # the label is scaled in Hz
     assert fin[INPUT_NAMES.index("follower_j1_q")] == STD_FLOOR["q"]
     assert fout[OUTPUT_NAMES.index("leader_grip_dq")] == STD_FLOOR["dq"]
@@ -329,23 +329,23 @@ def test_resume_equals_uninterrupted(tmp_path) -> None:
 
 def test_resume_after_real_interruption(tmp_path, monkeypatch) -> None:
     """A run killed mid-way resumes from its last periodic checkpoint and ends identically."""
-    import vfilc.model as model
+    import vfilc.learning.train as train_mod
 
     xs, ys = _sine_data()
     kw = {"lr": 1e-3, "batch_size": 3, "window": 10, "seed": 4, "progress": False, **SMALL}
     straight = train(xs, ys, epochs=6, **kw)
     ckpt = tmp_path / "ckpt.pt"
-    real = model._epoch_batches
+    real = train_mod._epoch_batches
 
     def dies_in_epoch_3(lengths, window, batch_size, seed, epoch, *rest):
         if epoch == 3:
             raise KeyboardInterrupt
         return real(lengths, window, batch_size, seed, epoch, *rest)
 
-    monkeypatch.setattr(model, "_epoch_batches", dies_in_epoch_3)
+    monkeypatch.setattr(train_mod, "_epoch_batches", dies_in_epoch_3)
     with pytest.raises(KeyboardInterrupt):
         train(xs, ys, epochs=6, checkpoint_path=ckpt, checkpoint_every=2, **kw)
-    monkeypatch.setattr(model, "_epoch_batches", real)
+    monkeypatch.setattr(train_mod, "_epoch_batches", real)
     assert torch.load(ckpt, weights_only=True)["epoch"] == 2  # epoch 3 was lost
     resumed = train(xs, ys, epochs=6, checkpoint_path=ckpt, checkpoint_every=2, **kw)
     assert resumed.losses == straight.losses
@@ -406,7 +406,7 @@ def test_bad_sequences() -> None:
 
 
 def test_windows_per_sequence_sets_the_epoch_size():
-    from vfilc.model import _epoch_batches
+    from vfilc.learning.train import _epoch_batches
 
     full = _epoch_batches([100, 300], 10, 4, 0, 0)
     one = _epoch_batches([100, 300], 10, 4, 0, 0, per_sequence=1)
@@ -432,7 +432,7 @@ def test_input_noise_is_seeded_and_changes_training() -> None:
 
 
 def test_label_noise_shifts_whole_windows_and_is_seeded(monkeypatch) -> None:
-    import vfilc.model as model_mod
+    import vfilc.learning.model as model_mod
 
     xs, ys = _sine_data()
     seen: list[torch.Tensor] = []
@@ -469,7 +469,7 @@ LEVELLING = [1.0, 0.8, 0.6, 0.5, 0.45, 0.44, 0.43, 0.42, 0.41]
 
 
 def test_plateau_rule_on_a_hand_computed_sequence() -> None:
-    from vfilc.model import PlateauStop
+    from vfilc.learning.train import PlateauStop
 
     rule = PlateauStop(patience=2, min_improvement=0.1)
     assert [rule.levelled_off(LEVELLING[:n]) for n in range(1, 8)] == [False] * 6 + [True]
@@ -481,7 +481,7 @@ def test_plateau_rule_on_a_hand_computed_sequence() -> None:
 
 
 def test_plateau_plan_turns_to_the_lower_rate_then_stops() -> None:
-    from vfilc.model import PlateauStop
+    from vfilc.learning.train import PlateauStop
 
     rule = PlateauStop(patience=2, min_improvement=0.1, final_epochs=2, final_lr_factor=0.25)
     assert rule.turn(LEVELLING, epochs=20) == 7
@@ -517,14 +517,14 @@ def test_plateau_plan_turns_to_the_lower_rate_then_stops() -> None:
     ],
 )
 def test_plateau_rule_refuses_bad_parameters(kwargs: dict, name: str) -> None:
-    from vfilc.model import PlateauStop
+    from vfilc.learning.train import PlateauStop
 
     with pytest.raises(ConfigError, match=name):
         PlateauStop(**kwargs)
 
 
 def _plateau_kw(**stop: float) -> dict:
-    from vfilc.model import PlateauStop
+    from vfilc.learning.train import PlateauStop
 
     # on this toy the loss levels off after 8 epochs: the rule, not min_epochs, decides
     rule = PlateauStop(**{"patience": 2, "min_improvement": 0.2, "min_epochs": 4, **stop})
@@ -553,24 +553,24 @@ def test_plateau_stop_ends_training_where_the_rule_says() -> None:
 
 @pytest.mark.parametrize("dies", [-1, 1], ids=["before the turn", "after the turn"])
 def test_plateau_stop_resumes_to_the_same_epoch_and_weights(tmp_path, monkeypatch, dies) -> None:
-    import vfilc.model as model
+    import vfilc.learning.train as train_mod
 
     xs, ys = _sine_data()
     kw = {**_plateau_kw(final_epochs=2), "progress": False}
     straight = train(xs, ys, epochs=60, **kw)
     turn = len(straight.losses) - 2
     ckpt = tmp_path / "ckpt.pt"
-    real = model._epoch_batches
+    real = train_mod._epoch_batches
 
     def dies_near_the_turn(lengths, window, batch_size, seed, epoch, *rest):
         if epoch == turn + dies:
             raise KeyboardInterrupt
         return real(lengths, window, batch_size, seed, epoch, *rest)
 
-    monkeypatch.setattr(model, "_epoch_batches", dies_near_the_turn)
+    monkeypatch.setattr(train_mod, "_epoch_batches", dies_near_the_turn)
     with pytest.raises(KeyboardInterrupt):
         train(xs, ys, epochs=60, checkpoint_path=ckpt, checkpoint_every=1, **kw)
-    monkeypatch.setattr(model, "_epoch_batches", real)
+    monkeypatch.setattr(train_mod, "_epoch_batches", real)
     assert torch.load(ckpt, weights_only=True)["epoch"] == turn + dies
     resumed = train(xs, ys, epochs=60, checkpoint_path=ckpt, checkpoint_every=1, **kw)
     assert resumed.losses == straight.losses and resumed.lr_scales == straight.lr_scales

@@ -8,9 +8,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from vfilc import notebook
-from vfilc.config import ConfigError
-from vfilc.notebook import (
+from vfilc.book import notebook
+from vfilc.book.notebook import (
     NOTEBOOK_PARAMETERS,
     check_notebook_parameter,
     check_parameters,
@@ -18,7 +17,8 @@ from vfilc.notebook import (
     injected_names,
     parameters_markdown,
 )
-from vfilc.reproduce import source_notebooks
+from vfilc.book.reproduce import source_notebooks
+from vfilc.core.config import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 CHAPTERS = source_notebooks()
@@ -146,7 +146,8 @@ def test_every_chapter_checks_its_parameters_in_the_next_cell(path):
     check = nb.cells[i + 1]
     assert check.cell_type == "code"
     assert check.source == (
-        f'from vfilc.notebook import check_parameters\n\ncheck_parameters("{path.stem}", globals())'
+        "from vfilc.book.notebook import check_parameters\n\n"
+        f'check_parameters("{path.stem}", globals())'
     )
     declared = declared_parameters(path)
     assert "profile" in declared

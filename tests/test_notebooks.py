@@ -6,7 +6,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from vfilc.reproduce import source_notebooks
+from vfilc.book.reproduce import source_notebooks
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -51,7 +51,7 @@ def test_ilc_chapter_executes_with_ci_profile(tmp_path, monkeypatch):
         if "image/png" in o.get("data", {})
     ]
     assert len(images) >= 4  # plant, frequency grid, error grid, spectral radius
-    from vfilc.book import figure_problems, stderr_outputs
+    from vfilc.book.checks import figure_problems, stderr_outputs
 
     assert figure_problems(nb) == []  # each figure numbered and captioned in the book
     assert stderr_outputs(nb) == []  # no progress bar or warning in the chapter

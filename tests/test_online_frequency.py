@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from vfilc.config import ConfigError
-from vfilc.frequency import OnlineCycleDetector, measure_frequency
+from vfilc.core.config import ConfigError
+from vfilc.ilc.frequency import OnlineCycleDetector, measure_frequency
 
 HZ = 500
 ENC = 2 * np.pi / 4096

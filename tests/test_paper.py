@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vfilc.paper import compare, paper_results
+from vfilc.book.paper import compare, paper_results
 
 
 def row(
@@ -191,7 +191,7 @@ def test_bootstrap_interval_of_a_paired_reduction():
 
 
 def test_bootstrap_keeps_each_trials_attempts_together():
-    from vfilc.paper import bootstrap_tables
+    from vfilc.book.paper import bootstrap_tables
 
     table = _trials([0.2, 0.4, 0.1], [0.1, 0.2, 0.05])
     for draw in bootstrap_tables({"wiping": table}, 20):

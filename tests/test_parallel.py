@@ -11,9 +11,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from vfilc.cache import Store
-from vfilc.config import ConfigError
-from vfilc.parallel import (
+from vfilc.core.cache import Store
+from vfilc.core.config import ConfigError
+from vfilc.core.parallel import (
     LOCAL_DASK,
     SerialExecutor,
     SweepError,
@@ -21,8 +21,8 @@ from vfilc.parallel import (
     run_sweep,
     trial_name,
 )
-from vfilc.sweeps import toy_specs, toy_trial
-from vfilc.toyplant import SaturatingPlant, toy_sweep
+from vfilc.ilc.sweeps import toy_specs, toy_trial
+from vfilc.ilc.toyplant import SaturatingPlant, toy_sweep
 
 F_CMDS = (0.6, 1.4)
 GAINS = ("basic", "large_kd")
@@ -159,7 +159,7 @@ def test_progress_bar_counts_trials(specs, capsys):
 
 
 def _store(tmp_path: Path) -> Store:
-    return Store.for_config(tmp_path / "data", "toy_sweep", {"sweep": "toy"}, ["vfilc.sweeps"])
+    return Store.for_config(tmp_path / "data", "toy_sweep", {"sweep": "toy"}, ["vfilc.ilc.sweeps"])
 
 
 def _markers(path: Path) -> set[str]:
@@ -261,7 +261,7 @@ def _boom(spec: dict) -> dict:
 def test_pin_worker_threads_without_threadpoolctl(monkeypatch):
     import types
 
-    import vfilc.parallel as par
+    import vfilc.core.parallel as par
 
     calls = []
     fake_torch = types.SimpleNamespace(
@@ -289,7 +289,7 @@ def tiny_model(tmp_path_factory) -> str:
     import numpy as np
     import torch
 
-    from vfilc.model import N_INPUTS, N_OUTPUTS, Normalizer, VFILCNet, save_model
+    from vfilc.learning.model import N_INPUTS, N_OUTPUTS, Normalizer, VFILCNet, save_model
 
     torch.manual_seed(5)
     net = VFILCNet(hidden=16, num_layers=1)
@@ -302,7 +302,7 @@ def tiny_model(tmp_path_factory) -> str:
 
 @pytest.mark.slow
 def test_real_trials_agree_on_every_executor(tmp_path, tiny_model):
-    from vfilc.experiment import TrialSpec, run_trial
+    from vfilc.runs.experiment import TrialSpec, run_trial
 
     def specs(kind: str) -> list:
         out_dir = tmp_path / kind

@@ -23,9 +23,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from vfilc import robot
-from vfilc.config import HOME_POSTURE, LEARNED_JOINTS, SERVO_NO_LOAD_SPEED, TORQUE_LIMIT
-from vfilc.control import AutonomousController, BilateralController
+from vfilc.core.config import HOME_POSTURE, LEARNED_JOINTS, SERVO_NO_LOAD_SPEED, TORQUE_LIMIT
+from vfilc.sim import robot
+from vfilc.sim.control import AutonomousController, BilateralController
 
 XM430_NO_LOAD = 46 * 2 * math.pi / 60
 XM540_NO_LOAD = 30 * 2 * math.pi / 60

@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from vfilc.plots import plot_baseline  # noqa: E402
+from vfilc.book.plots import plot_baseline  # noqa: E402
 
 
 def test_the_baseline_band_stays_inside_an_error_axis_fixed_at_zero():
@@ -34,7 +34,7 @@ def test_a_baseline_inside_the_axis_leaves_it_alone():
 
 
 def test_the_scaling_plot_draws_the_linear_cost_through_the_one_worker_points():
-    from vfilc.plots import plot_scaling
+    from vfilc.book.plots import plot_scaling
 
     table = pd.DataFrame(
         {
@@ -58,7 +58,7 @@ def test_the_scaling_plot_draws_the_linear_cost_through_the_one_worker_points():
 def test_per_iteration_bars_span_the_trials_and_name_a_smaller_n():
     """Bars run from the lowest to the highest trial (an error's never below zero, as a
     standard deviation's can), and a point resting on fewer trials than ran says how many."""
-    from vfilc.plots import plot_abs_error_per_iteration
+    from vfilc.book.plots import plot_abs_error_per_iteration
 
     rows = [(0, 1, 1.30, True), (1, 1, 1.38, True), (2, 1, 1.10, True),
             (0, 2, 1.39, True), (1, 2, 1.41, True), (2, 2, 0.0, False)]  # fmt: skip

@@ -1,4 +1,5 @@
-"""What the task chapters say about their runs (vfilc.report), on a stand-in with a known slope.
+"""What the task chapters say about their runs (vfilc.book.report), on a stand-in with a known
+slope.
 
 A linear plant f_res = s f_ref + b (plus noise) run through equation 1 for each gain set
 gives a results table like the protocol's.  The measured slope recovers s; the prediction
@@ -13,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vfilc.ilc import run_ilc, spectral_radius
-from vfilc.report import convergence_table, error_table, failure_table, reach_table
+from vfilc.book.report import convergence_table, error_table, failure_table, reach_table
+from vfilc.ilc.law import run_ilc, spectral_radius
 
 
 def _table(slope: float, gains=("basic", "large_kd"), n_iter=10, trials=3, noise=0.005):
@@ -72,7 +73,7 @@ def test_error_table_is_paired_and_failures_are_counted():
 
 
 def test_findings_state_the_computed_numbers():
-    from vfilc.report import findings
+    from vfilc.book.report import findings
 
     t = _table(0.7)
     text = findings("wiping", t)
@@ -106,7 +107,7 @@ def test_a_plant_that_slows_past_its_peak_is_seen_to_diverge():
 
 
 def test_departures_list_what_is_off_the_paper_and_what_explains_it():
-    from vfilc.report import departures
+    from vfilc.book.report import departures
 
     rows = []
     for trial in range(3):

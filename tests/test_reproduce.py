@@ -8,8 +8,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from vfilc import reproduce
-from vfilc.config import ConfigError
+from vfilc.book import reproduce
+from vfilc.core.config import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -164,7 +164,7 @@ def test_bad_option_values_are_refused_before_any_run(option, value, words, monk
 
 
 def test_help_lists_every_parameter_of_every_chapter(capsys):
-    from vfilc.notebook import declared_parameters
+    from vfilc.book.notebook import declared_parameters
 
     with pytest.raises(SystemExit):
         reproduce.main(["--help"])
@@ -176,10 +176,10 @@ def test_help_lists_every_parameter_of_every_chapter(capsys):
 
 
 def test_readme_lists_the_chapter_parameters_as_the_notebooks_declare_them():
-    from vfilc.notebook import parameters_markdown
+    from vfilc.book.notebook import parameters_markdown
 
     assert reproduce.readme_parameters() == parameters_markdown(), (
-        "README.md is out of date: run `python -m vfilc.reproduce parameters --readme`"
+        "README.md is out of date: run `python -m vfilc.book.reproduce parameters --readme`"
     )
 
 
@@ -228,7 +228,7 @@ def _executed_chapter(tmp_path: Path) -> Path:
         ),
         nbformat.v4.new_code_cell(
             "import matplotlib.pyplot as plt\n"
-            "from vfilc.book import figure\n"
+            "from vfilc.book.checks import figure\n"
             "fig, ax = plt.subplots()\n"
             "ax.plot([0, 1], [0, 2])\n"
             "figure(fig, 'toy-line', f'A line of slope {2.0:.1f}; cf. the paper\\'s Fig. 10.')",
@@ -268,7 +268,7 @@ def _book_with(tmp_path: Path, chapter: Path, config_edit=None) -> Path:
 def test_printed_markdown_renders_as_myst_and_figures_get_numbered_captions(tmp_path):
     import json
 
-    from vfilc.book import figure_problems
+    from vfilc.book.checks import figure_problems
 
     chapter = _executed_chapter(tmp_path)
     assert figure_problems(json.loads(chapter.read_text())) == []
@@ -298,7 +298,7 @@ def test_printed_markdown_renders_as_myst_and_figures_get_numbered_captions(tmp_
 def test_readme_results_come_from_the_summary_table(tmp_path):
     import pandas as pd
 
-    from vfilc.reproduce import (
+    from vfilc.book.reproduce import (
         _RESULTS_BEGIN,
         _RESULTS_END,
         readme_results_problems,
@@ -332,7 +332,7 @@ def test_readme_results_come_from_the_summary_table(tmp_path):
 def test_the_introductions_headline_table_is_the_summarys(tmp_path, monkeypatch):
     import pandas as pd
 
-    from vfilc import reproduce
+    from vfilc.book import reproduce
 
     monkeypatch.setattr(reproduce, "DATA_DIR", tmp_path)
     out = tmp_path / "headline.md"
@@ -352,7 +352,7 @@ def test_results_check_on_another_training_class_compares_within_the_intervals(t
     must lie in the README's interval; a number outside it (or n/a against a number) fails."""
     import pandas as pd
 
-    from vfilc.reproduce import check_readme_results, write_readme_results
+    from vfilc.book.reproduce import check_readme_results, write_readme_results
 
     def head(ours, lo, hi, cls):
         path = tmp_path / f"{cls}-{ours}.csv"
@@ -364,7 +364,7 @@ def test_results_check_on_another_training_class_compares_within_the_intervals(t
         return path
 
     readme = tmp_path / "README.md"
-    from vfilc.reproduce import _RESULTS_BEGIN, _RESULTS_END
+    from vfilc.book.reproduce import _RESULTS_BEGIN, _RESULTS_END
 
     readme.write_text(f"{_RESULTS_BEGIN}\n{_RESULTS_END}\n")
     write_readme_results(readme, head(75.0, 60.0, 88.0, "avx512"))

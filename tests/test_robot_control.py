@@ -25,8 +25,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from vfilc import control, loop, operator, robot
-from vfilc.config import LEARNED_JOINTS, TORQUE_LIMIT, VELOCITY_LIMIT, ConfigError
+from vfilc.core.config import LEARNED_JOINTS, TORQUE_LIMIT, VELOCITY_LIMIT, ConfigError
+from vfilc.sim import control, loop, operator, robot
 
 PRESS_BOX = robot.ContactBox(center=(0.35, 0.0, 0.06), half_size=(0.1, 0.1, 0.06))
 GENTLE_PRESS = (0.0, -0.12, -0.12, 0.0, 0.0, 0.0, 0.0)

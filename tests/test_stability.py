@@ -4,9 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vfilc.config import ConfigError, Gains
-from vfilc.ilc import ilc_reference, spectral_radius
-from vfilc.stability import (
+from vfilc.core.config import ConfigError, Gains
+from vfilc.ilc.law import ilc_reference, spectral_radius
+from vfilc.ilc.stability import (
     classify_convergence,
     predict_convergence,
     scaled_gains,

@@ -1,11 +1,11 @@
 """A stopped run leaves nothing running and keeps what it finished.
 
-Real chapter runs (``python -m vfilc.reproduce notebook``, ``ci`` profile, two worker
+Real chapter runs (``python -m vfilc.book.reproduce notebook``, ``ci`` profile, two worker
 processes) are stopped half-way: the run, its kernel and the kernel's worker pool must all
 end, the partial chapter must be removed, and what finished before the signal must stay
 stored.  The demonstrations' tasks are short, so a pool worker would also end soon by
 itself; the trainings' tasks last minutes, and there only the workers' watch on their
-parent (``vfilc.parallel.watch_for_orphaning``) ends them at once.
+parent (``vfilc.core.parallel.watch_for_orphaning``) ends them at once.
 """
 
 import os
@@ -18,8 +18,8 @@ from pathlib import Path
 import psutil
 import pytest
 
-from vfilc.config import ROOT
-from vfilc.reproduce import CHAPTERS
+from vfilc.book.reproduce import CHAPTERS
+from vfilc.core.config import ROOT
 
 pytestmark = pytest.mark.slow
 
@@ -32,12 +32,12 @@ def _tree(proc: psutil.Process) -> list[psutil.Process]:
 
 
 def _start(notebook: str, env: dict[str, str]) -> subprocess.Popen:
-    """``python -m vfilc.reproduce notebook`` of one chapter, ci profile, two workers."""
+    """``python -m vfilc.book.reproduce notebook`` of one chapter, ci profile, two workers."""
     return subprocess.Popen(
         [
             sys.executable,
             "-m",
-            "vfilc.reproduce",
+            "vfilc.book.reproduce",
             "notebook",
             f"notebooks/{notebook}.ipynb",
             "--profile",
@@ -114,7 +114,7 @@ def test_a_killed_run_leaves_no_trainer_running(tmp_path):
     env = {**os.environ, "VFILC_DATA": str(data)}
     env.pop("VFILC_ROOT_PID", None)
     subprocess.run(
-        [sys.executable, "-m", "vfilc.demos", "--task", "all", "--profile", "ci",
+        [sys.executable, "-m", "vfilc.runs.demos", "--task", "all", "--profile", "ci",
          "--workers", "2"],  # fmt: skip
         cwd=ROOT, env=env, check=True, capture_output=True, timeout=600,
     )  # fmt: skip

@@ -40,8 +40,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from vfilc import demos, robot, tasks
-from vfilc.config import (
+from vfilc.core.config import (
     DEMO_FREQ_RTOL,
     EPISODE_S,
     HOME_POSTURE,
@@ -50,7 +49,9 @@ from vfilc.config import (
     TASKS,
     ConfigError,
 )
-from vfilc.control import AutonomousController, LimitMonitor
+from vfilc.runs import demos
+from vfilc.sim import robot, tasks
+from vfilc.sim.control import AutonomousController, LimitMonitor
 
 SETTINGS = [
     (task, cond, f)
@@ -130,7 +131,7 @@ def test_reset_draws_seeded_initial_state_noise() -> None:
 
 
 def test_autonomous_runs_start_a_few_counts_off_home_and_demos_at_home() -> None:
-    from vfilc.config import HOME_POSTURE, START_JITTER_RAD
+    from vfilc.core.config import HOME_POSTURE, START_JITTER_RAD
 
     def start(env) -> np.ndarray:
         arm = env.scene.follower
@@ -354,7 +355,7 @@ def test_the_grasp_carries_the_weight_of_a_still_tube_not_the_squeeze() -> None:
     """With the operator frozen after the pull, the tube hangs still in the hand: the load
     the grasp carries (lock and finger contacts together) is the weight of tube, plug and
     water, although the lock alone pushes back against the fingers' squeeze."""
-    from vfilc.tasks.base import lock_load
+    from vfilc.sim.tasks.kernel import lock_load
 
     loads = []
 
@@ -401,7 +402,7 @@ def test_mortar_stands_on_the_table_with_the_foots_friction(plant) -> None:
     """A push below the foot's friction limit leaves the mortar where it is; one 1.5 times
     the limit slides it at (F - μ M g) / M.  The ideal plant switches the task's friction
     off, but the foot's table contact keeps its own, so the mortar still stands."""
-    from vfilc.tasks import mixing
+    from vfilc.sim.tasks import mixing
 
     env = tasks.make_task("mixing", "salt", mode="autonomous", seed=2, plant=plant)
     assert 0.3 <= env.mortar_mass <= 1.0  # a small porcelain mortar, kg
@@ -447,7 +448,7 @@ def test_mortar_is_knocked_over_past_its_tipping_angle(plant) -> None:
 def test_a_mortar_tipped_over_ends_the_autonomous_episode() -> None:
     """A torque that tips the mortar (1 N·m against the 0.38 N·m its weight resists with
     about the foot's edge) ends the per-tick loop as ``mortar_knocked_over``."""
-    from vfilc.loop import autonomous_episode
+    from vfilc.sim.loop import autonomous_episode
 
     class Still:  # a leader that never steps: the follower holds its start
         def next_tick(self) -> int:
@@ -471,7 +472,7 @@ def test_spill_is_measured_in_the_mortars_current_frame() -> None:
     """Slide the mortar 10 cm and tip it onto its side, grains and all: nothing is spilled.
     Two salt grains left where they were are 2 x 0.625 g spilled; a sugar grain on the rim
     is in the mortar, one 3 cm above the rim (in the mortar's frame) is not."""
-    from vfilc.tasks import mixing
+    from vfilc.sim.tasks import mixing
 
     env = tasks.make_task("mixing", "salt_sugar", mode="autonomous", seed=3)
     m, d = env.model, env.data
@@ -504,7 +505,7 @@ def test_grains_leave_over_the_rim_when_stirred_fast() -> None:
     """The operator at 1.0 Hz with salt and sugar drives grains up the bowl above the rim and
     spills some (seed 2: 6.9 g in 15 s on the development machine), and every grain that
     ended outside went over the rim (its centre above it first), none through the wall."""
-    from vfilc.tasks import mixing
+    from vfilc.sim.tasks import mixing
 
     peak: dict[int, float] = {}
     left: dict[int, float] = {}

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from vfilc.config import ConfigError
-from vfilc.ilc import PerCycleILC, ilc_references
-from vfilc.toyplant import (
+from vfilc.core.config import ConfigError
+from vfilc.ilc.law import PerCycleILC, ilc_references
+from vfilc.ilc.toyplant import (
     BandLimitedPlant,
     CycleToyPlant,
     SaturatingPlant,

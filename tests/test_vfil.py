@@ -5,9 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vfilc.config import ConfigError
-from vfilc.frequency import measure_frequency
-from vfilc.vfil import (
+from vfilc.core.config import ConfigError
+from vfilc.ilc.frequency import measure_frequency
+from vfilc.learning.vfil import (
     model_step_hz,
     non_vfil_resample,
     resample_linear,

@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from vfilc import reproduce, video
-from vfilc.config import CONTROL_HZ, ConfigError
+from vfilc.book import reproduce, videos
+from vfilc.core.config import CONTROL_HZ, ConfigError
+from vfilc.media import mp4, render
+from vfilc.sim import rollout as rollouts
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -48,9 +50,9 @@ def top_camera() -> mujoco.MjvCamera:
     return cam
 
 
-def rollout(xs, fps=25.0, **meta) -> video.Rollout:
+def rollout(xs, fps=25.0, **meta) -> rollouts.Rollout:
     q = np.asarray(xs, dtype=float).reshape(-1, 1)
-    return video.Rollout(np.arange(len(q)) / fps, q, fps, meta=meta)
+    return rollouts.Rollout(np.arange(len(q)) / fps, q, fps, meta=meta)
 
 
 def centroid(img: np.ndarray, channel: int) -> np.ndarray:
@@ -70,11 +72,11 @@ def test_rollout_round_trip_keeps_states_placement_and_meta(tmp_path, tiny):
     q = np.array([[0.0], [0.1], [0.2]])
     tiny.body_pos[2] = (0.1, 0.3, 0.05)  # a placed fixed body, as the tasks do
     try:
-        ro = video.Rollout.from_model(tiny, [2.0, 2.04, 2.08], q, meta={"f_res": 1.21})
+        ro = rollouts.Rollout.from_model(tiny, [2.0, 2.04, 2.08], q, meta={"f_res": 1.21})
     finally:
         tiny.body_pos[2] = (0.0, 0.25, 0.05)
-    path = video.save_rollout(tmp_path / "a.npz", ro)
-    back = video.load_rollout(path, tiny)
+    path = rollouts.save_rollout(tmp_path / "a.npz", ro)
+    back = rollouts.load_rollout(path, tiny)
     assert back.qpos.dtype == np.float32 and back.qpos.shape == (3, 1)
     np.testing.assert_array_equal(back.qpos, q.astype(np.float32))
     np.testing.assert_allclose(back.times, [2.0, 2.04, 2.08])
@@ -94,35 +96,35 @@ def test_rollout_round_trip_keeps_states_placement_and_meta(tmp_path, tiny):
 )
 def test_rollout_refuses_bad_states(times, qpos, message):
     with pytest.raises(ConfigError, match=message):
-        video.Rollout(times, qpos, 25)
+        rollouts.Rollout(times, qpos, 25)
 
 
 def test_rollout_refuses_bad_fps_meta_and_another_scene(tiny):
     with pytest.raises(ConfigError, match=r"fps must be in \(0, 500\]"):
-        video.Rollout([0.0], [[0.0]], 0)
+        rollouts.Rollout([0.0], [[0.0]], 0)
     with pytest.raises(ConfigError, match="meta must hold JSON values"):
-        video.Rollout([0.0], [[0.0]], 25, meta={"x": object()})
+        rollouts.Rollout([0.0], [[0.0]], 25, meta={"x": object()})
     with pytest.raises(ConfigError, match="nq = 2 but the model has nq = 1"):
-        video.Rollout([0.0], [[0.0, 0.0]], 25).check_model(tiny)
+        rollouts.Rollout([0.0], [[0.0, 0.0]], 25).check_model(tiny)
 
 
 def test_load_rollout_names_the_file_and_what_is_wrong(tmp_path, tiny):
     with pytest.raises(ConfigError, match=r"must name a \.npz file"):
-        video.load_rollout(tmp_path / "a.json")
+        rollouts.load_rollout(tmp_path / "a.json")
     with pytest.raises(ConfigError, match="does not exist"):
-        video.load_rollout(tmp_path / "none.npz")
+        rollouts.load_rollout(tmp_path / "none.npz")
     np.savez(tmp_path / "other.npz", times=np.zeros(2))
     with pytest.raises(ConfigError, match=r"other\.npz is not a rollout file: it lacks \['format'"):
-        video.load_rollout(tmp_path / "other.npz")
-    path = video.save_rollout(tmp_path / "two.npz", video.Rollout([0.0], [[0.0, 1.0]], 25))
+        rollouts.load_rollout(tmp_path / "other.npz")
+    path = rollouts.save_rollout(tmp_path / "two.npz", rollouts.Rollout([0.0], [[0.0, 1.0]], 25))
     with pytest.raises(ConfigError, match=r"two\.npz: the rollout has nq = 2"):
-        video.load_rollout(path, tiny)
+        rollouts.load_rollout(path, tiny)
     with np.load(path) as z:
         fields = dict(z)
     fields["version"] = np.array(99)
     np.savez(tmp_path / "old.npz", **fields)
     with pytest.raises(ConfigError, match="layout version 99"):
-        video.load_rollout(tmp_path / "old.npz")
+        rollouts.load_rollout(tmp_path / "old.npz")
 
 
 def test_window_keeps_the_states_in_the_interval():
@@ -136,7 +138,7 @@ def test_window_keeps_the_states_in_the_interval():
 
 def test_recorder_keeps_every_twentieth_tick_and_refuses_a_gap(tiny):
     data = mujoco.MjData(tiny)
-    rec = video.RolloutRecorder(tiny, fps=25)
+    rec = rollouts.RolloutRecorder(tiny, fps=25)
     kept = []
     for k in range(CONTROL_HZ + 1):  # one second of 500 Hz ticks, both ends included
         data.qpos[0] = k * 1e-3
@@ -149,20 +151,20 @@ def test_recorder_keeps_every_twentieth_tick_and_refuses_a_gap(tiny):
     with pytest.raises(ConfigError, match="from frame 25 to frame 27"):
         rec.record(27 / 25, data.qpos)
     with pytest.raises(ConfigError, match="must divide the control rate"):
-        video.RolloutRecorder(tiny, fps=30)
+        rollouts.RolloutRecorder(tiny, fps=30)
     with pytest.raises(ConfigError, match="nothing recorded"):
-        video.RolloutRecorder(tiny).rollout()
+        rollouts.RolloutRecorder(tiny).rollout()
 
 
 # --- frames -----------------------------------------------------------------------------------
 
 
 def test_frames_follow_qpos_and_the_projection_finds_the_box(tiny):
-    frames = video.render_frames(tiny, rollout([0.0, 0.0, 0.2]), top_camera(), SIZE)
+    frames = render.render_frames(tiny, rollout([0.0, 0.0, 0.2]), top_camera(), SIZE)
     assert frames.shape == (3, SIZE[1], SIZE[0], 3) and frames.dtype == np.uint8
     np.testing.assert_array_equal(frames[0], frames[1])  # same state, same picture
     assert np.abs(frames[2].astype(int) - frames[0]).sum() > 0
-    with video.SceneRenderer(tiny, SIZE) as r:
+    with render.SceneRenderer(tiny, SIZE) as r:
         for x, img in ((0.0, frames[0]), (0.2, frames[2])):
             r.set_state(np.array([x]))
             np.testing.assert_array_equal(r.render(top_camera()), img)
@@ -176,16 +178,16 @@ def test_frames_follow_qpos_and_the_projection_finds_the_box(tiny):
 def test_the_rollouts_body_placement_is_rendered(tiny):
     moved = tiny.body_pos.copy()
     moved[2] = (0.2, 0.25, 0.05)
-    ro = video.Rollout([0.0], [[0.0]], 25, body_pos=moved, body_quat=tiny.body_quat.copy())
-    a = video.render_frames(tiny, rollout([0.0]), top_camera(), SIZE)[0]
-    b = video.render_frames(tiny, ro, top_camera(), SIZE)[0]
+    ro = rollouts.Rollout([0.0], [[0.0]], 25, body_pos=moved, body_quat=tiny.body_quat.copy())
+    a = render.render_frames(tiny, rollout([0.0]), top_camera(), SIZE)[0]
+    b = render.render_frames(tiny, ro, top_camera(), SIZE)[0]
     assert abs(centroid(b, 2)[0] - centroid(a, 2)[0]) > 15
     np.testing.assert_allclose(tiny.body_pos[2], (0.0, 0.25, 0.05))  # model left alone
 
 
 def test_text_is_drawn_where_it_is_asked_for(tiny):
-    img = video.render_frames(tiny, rollout([0.0]), top_camera(), SIZE)[0]
-    labelled = video.label_frame(img, title="VFILC it 10", lines=["f_res 1.21 Hz"])
+    img = render.render_frames(tiny, rollout([0.0]), top_camera(), SIZE)[0]
+    labelled = render.label_frame(img, title="VFILC it 10", lines=["f_res 1.21 Hz"])
     changed = np.any(labelled != img, axis=-1)
     h, w = img.shape[:2]
     assert changed[: h // 4, : w // 2].sum() > 50  # the title, top left
@@ -193,7 +195,7 @@ def test_text_is_drawn_where_it_is_asked_for(tiny):
     assert not changed[h // 4 : 3 * h // 4, :].any()  # nothing in the middle band
     white = np.all(labelled[: h // 4, : w // 2] > 230, axis=-1).sum()
     assert white > 20  # white letters
-    anchored = video.label_frame(img, anchors=[("leader", (w / 2, h / 2))])
+    anchored = render.label_frame(img, anchors=[("leader", (w / 2, h / 2))])
     changed = np.any(anchored != img, axis=-1)
     rows, cols = np.nonzero(changed)
     assert abs(cols.mean() - w / 2) < 4 and abs(rows.mean() - h / 2) < 4
@@ -212,13 +214,13 @@ def decode(path: Path) -> tuple[dict, np.ndarray]:
 
 def test_video_is_h264_mp4_of_the_right_length_with_a_poster(tmp_path, tiny):
     ro = rollout(np.linspace(-0.2, 0.2, 30))
-    v = video.render_video(
-        [video.Panel(tiny, ro, "one", top_camera(), note="f_res 1.00 Hz")],
+    v = render.render_video(
+        [render.Panel(tiny, ro, "one", top_camera(), note="f_res 1.00 Hz")],
         tmp_path / "clip.mp4",
         size=SIZE,
     )
     assert v.n_frames == 30 and v.duration == pytest.approx(1.2)
-    info = video.mp4_info(v.path)
+    info = mp4.mp4_info(v.path)
     assert info.major_brand == "isom" and info.video_codecs == ("avc1",)
     assert info.duration_s == pytest.approx(30 / 25, abs=0.02)
     assert info.faststart
@@ -240,10 +242,10 @@ def test_video_is_h264_mp4_of_the_right_length_with_a_poster(tmp_path, tiny):
 def test_side_by_side_holds_the_shorter_rollout_at_its_end(tmp_path, tiny):
     short, long = rollout(np.linspace(0, 0.1, 10)), rollout(np.linspace(-0.2, 0.2, 20))
     panels = [
-        video.Panel(tiny, short, "VFIL it 1", top_camera(), end_note="stopped: speed_limit"),
-        video.Panel(tiny, long, "VFILC it 10", top_camera(), note=[f"{i}" for i in range(20)]),
+        render.Panel(tiny, short, "VFIL it 1", top_camera(), end_note="stopped: speed_limit"),
+        render.Panel(tiny, long, "VFILC it 10", top_camera(), note=[f"{i}" for i in range(20)]),
     ]
-    v = video.render_video(panels, tmp_path / "pair.mp4", size=SIZE)
+    v = render.render_video(panels, tmp_path / "pair.mp4", size=SIZE)
     assert (v.width, v.height, v.n_frames) == (2 * SIZE[0] + 4, SIZE[1], 20)
     assert v.n_renders == 10 + 1 + 20  # the held frame is drawn once more, with its end note
     _, frames = decode(v.path)
@@ -254,63 +256,63 @@ def test_side_by_side_holds_the_shorter_rollout_at_its_end(tmp_path, tiny):
 
 
 def test_render_video_refuses_bad_arguments_before_rendering(tmp_path, tiny):
-    panel = video.Panel(tiny, rollout([0.0, 0.1]), "p", top_camera())
+    panel = render.Panel(tiny, rollout([0.0, 0.1]), "p", top_camera())
     with pytest.raises(ConfigError, match=r"\.mp4"):
-        video.render_video([panel], tmp_path / "clip.webm")
+        render.render_video([panel], tmp_path / "clip.webm")
     with pytest.raises(ConfigError, match="even"):
-        video.render_video([panel], tmp_path / "clip.mp4", size=(161, 120))
+        render.render_video([panel], tmp_path / "clip.mp4", size=(161, 120))
     with pytest.raises(ConfigError, match="share one fps"):
-        other = video.Panel(tiny, rollout([0.0], fps=10), "q", top_camera())
-        video.render_video([panel, other], tmp_path / "clip.mp4")
+        other = render.Panel(tiny, rollout([0.0], fps=10), "q", top_camera())
+        render.render_video([panel, other], tmp_path / "clip.mp4")
     with pytest.raises(ConfigError, match="crf"):
-        video.render_video([panel], tmp_path / "clip.mp4", crf=60)
+        render.render_video([panel], tmp_path / "clip.mp4", crf=60)
     with pytest.raises(ConfigError, match="one string per state"):
-        video.Panel(tiny, rollout([0.0, 0.1]), "p", note=["a"])
+        render.Panel(tiny, rollout([0.0, 0.1]), "p", note=["a"])
     assert not list(tmp_path.iterdir())
 
 
 @pytest.mark.slow
 def test_a_wiping_scene_stepped_with_zero_control_becomes_a_clip(tmp_path):
-    from vfilc.tasks import make_task
+    from vfilc.sim.tasks import make_task
 
     env = make_task("wiping", "h10cm", mode="autonomous")
     m, d = env.model, env.data
-    rec = video.RolloutRecorder(m)
+    rec = rollouts.RolloutRecorder(m)
     rec.record(d.time, d.qpos)
     for _ in range(round(1.0 / m.opt.timestep)):  # one second, no torque: the arm sags
         mujoco.mj_step(m, d)
         rec.record(d.time, d.qpos)
-    ro = video.load_rollout(video.save_rollout(tmp_path / "zero.npz", rec.rollout()), m)
+    ro = rollouts.load_rollout(rollouts.save_rollout(tmp_path / "zero.npz", rec.rollout()), m)
     assert ro.n == 26
-    v = video.render_video(
-        [video.Panel(env, ro, "zero control", video.task_camera(env))], tmp_path / "zero.mp4"
+    v = render.render_video(
+        [render.Panel(env, ro, "zero control", render.task_camera(env))], tmp_path / "zero.mp4"
     )
     _, frames = decode(v.path)
     assert np.abs(frames[-1].astype(int) - frames[0]).mean() > 1.0
-    assert video.mp4_info(v.path).duration_s == pytest.approx(26 / 25, abs=0.02)
+    assert mp4.mp4_info(v.path).duration_s == pytest.approx(26 / 25, abs=0.02)
 
 
 # --- the book ---------------------------------------------------------------------------------
 
 
 @pytest.fixture(scope="module")
-def clip(tmp_path_factory, tiny) -> video.Video:
+def clip(tmp_path_factory, tiny) -> render.Video:
     out = tmp_path_factory.mktemp("clip")
     ro = rollout(np.linspace(-0.2, 0.2, 10))
-    return video.render_video(
-        [video.Panel(tiny, ro, "t", top_camera())], out / "clip.mp4", size=SIZE
+    return render.render_video(
+        [render.Panel(tiny, ro, "t", top_camera())], out / "clip.mp4", size=SIZE
     )
 
 
 def test_show_video_publishes_the_files_with_paths_relative_to_the_page(tmp_path, clip):
     book = tmp_path / "book"
-    html = video.show_video(
+    html = videos.show_video(
         clip,
         caption="VFIL & VFILC",
         video_dir=book / "_static" / "videos",
         page_dir=book / "chapters",
     )
-    (ref,) = video.find_video_refs(html)
+    (ref,) = videos.find_video_refs(html)
     assert ref.sources == ("../_static/videos/clip.mp4",)
     assert ref.poster == "../_static/videos/clip.png"
     assert (book / "chapters" / ref.sources[0]).resolve() == book / "_static/videos/clip.mp4"
@@ -322,7 +324,7 @@ def test_show_video_publishes_the_files_with_paths_relative_to_the_page(tmp_path
 def test_show_video_refuses_a_file_that_is_not_a_video(tmp_path):
     (tmp_path / "x.mp4").write_bytes(b"not a movie")
     with pytest.raises(ConfigError, match=r"x\.mp4 is not a readable MP4"):
-        video.show_video(tmp_path / "x.mp4", video_dir=tmp_path / "v")
+        videos.show_video(tmp_path / "x.mp4", video_dir=tmp_path / "v")
 
 
 def test_problems_of_videos_in_pages(tmp_path, clip):
@@ -340,16 +342,16 @@ def test_problems_of_videos_in_pages(tmp_path, clip):
     w.close()
 
     def page(name: str, src: str, poster: str = "../_static/good.png") -> None:
-        tag = video.video_html(src, poster)
+        tag = videos.video_html(src, poster)
         (site / "chapters" / name).write_text(f"<html><body><p>x</p>{tag}</body></html>")
 
     page("a.html", "../_static/good.mp4")
-    assert video.built_video_problems(site) == (1, [])
+    assert videos.built_video_problems(site) == (1, [])
     page("b.html", "../_static/gone.mp4")
     page("c.html", "../_static/junk.mp4")
     page("d.html", "../_static/mpeg4.mp4")
     page("e.html", "../_static/good.mp4", poster="../_static/gone.png")
-    n, problems = video.built_video_problems(site)
+    n, problems = videos.built_video_problems(site)
     assert n == 5 and len(problems) == 4
     text = "\n".join(problems)
     assert "chapters/b.html: video ../_static/gone.mp4" in text and "is missing" in text
@@ -358,7 +360,7 @@ def test_problems_of_videos_in_pages(tmp_path, clip):
     assert "chapters/e.html: poster ../_static/gone.png" in text
 
 
-def _video_book(tmp_path: Path, clip: video.Video) -> Path:
+def _video_book(tmp_path: Path, clip: render.Video) -> Path:
     """A book of one executed chapter that shows ``clip``, published the way chapters do."""
     import nbformat
 
@@ -371,7 +373,9 @@ def _video_book(tmp_path: Path, clip: video.Video) -> Path:
         "format: jb-book\nroot: intro\nchapters:\n  - file: chapters/01_clip\n"
     )
     (book / "intro.md").write_text("# Intro\n\nSee {doc}`chapters/01_clip`.\n")
-    html = video.show_video(clip, video_dir=book / "_static" / "videos", page_dir=book / "chapters")
+    html = videos.show_video(
+        clip, video_dir=book / "_static" / "videos", page_dir=book / "chapters"
+    )
     nb = nbformat.v4.new_notebook()
     nb.metadata["kernelspec"] = {"name": "vfilc", "display_name": "vfilc", "language": "python"}
     out = nbformat.v4.new_output(
@@ -379,7 +383,7 @@ def _video_book(tmp_path: Path, clip: video.Video) -> Path:
     )
     nb.cells = [
         nbformat.v4.new_markdown_cell("# A clip"),
-        nbformat.v4.new_code_cell("video.show_video(v)", outputs=[out], execution_count=1),
+        nbformat.v4.new_code_cell("videos.show_video(v)", outputs=[out], execution_count=1),
     ]
     nbformat.write(nb, book / "chapters" / "01_clip.ipynb")
     return book
@@ -405,11 +409,11 @@ def test_built_book_has_the_video_and_its_poster(tmp_path, monkeypatch, clip):
     index = reproduce.build_book()
     site = index.parent
     page = site / "chapters" / "01_clip.html"
-    refs = video.find_video_refs(page.read_text())
+    refs = videos.find_video_refs(page.read_text())
     assert [r.sources for r in refs] == [("../_static/videos/clip.mp4",)]
     built = (page.parent / refs[0].sources[0]).resolve()
     assert built == site / "_static" / "videos" / "clip.mp4"
-    info = video.mp4_info(built)
+    info = mp4.mp4_info(built)
     assert info.video_codecs == ("avc1",) and info.duration_s > 0
     assert (page.parent / refs[0].poster).resolve().is_file()
-    assert video.built_video_problems(site) == (1, [])
+    assert videos.built_video_problems(site) == (1, [])

@@ -1,35 +1,64 @@
 """vfilc: an executable companion to VFILC (Masuya, Tsuji, Sakaino).
 
-One module per concept of the paper:
+The package is seven layers, one folder each.  Data flow one way, from the robot to the
+book, and so do the imports: a module may import its own layer and the layers above it in
+this table, never one below (``tests/test_layers.py`` fails the build when one does).
 
-- :mod:`vfilc.determinism` the CPU-dependent library choices, pinned (imported first)
-- :mod:`vfilc.config`    every experiment parameter, validated in one place
-- :mod:`vfilc.ilc`       the PID-type iterative learning control of equation 1
-- :mod:`vfilc.frequency` the real motion frequency from peak intervals
-- :mod:`vfilc.vfil`      VFIL resampling and the non-VFIL baseline
-- :mod:`vfilc.model`     the LSTM, its normalisation, training and a fast step
-- :mod:`vfilc.robot`     the MuJoCo CRANE-X7 leader and follower (J3 locked)
-- :mod:`vfilc.control`   DOB, RFOB and four-channel bilateral control at 500 Hz
-- :mod:`vfilc.operator`  the simulated human operator holding the leader
-- :mod:`vfilc.loop`      the per-tick loop: model step, controller, servos, physics, task checks
-- :mod:`vfilc.tasks`     the wiping, mixing and shaking scenes and their failure rules
-- :mod:`vfilc.demos`     demonstrations by the simulated operator, stored in Parquet
-- :mod:`vfilc.learning`  datasets from the demonstrations, training schedules, the six models
-- :mod:`vfilc.experiment` autonomous runs: the model's clock and zeroth-order hold; trials
-- :mod:`vfilc.baseline`  the fair non-VFIL baseline, chosen at the demonstrated frequencies
-- :mod:`vfilc.beyond`    the experiments past the paper: grid, per-cycle ILC, D filter
-- :mod:`vfilc.extrapolation` the extrapolation curve over a grid of commands; the local slope
-- :mod:`vfilc.stability` the ILC's stability map, predicted and observed convergence
-- :mod:`vfilc.report`    what a run shows, computed for the chapters' text
-- :mod:`vfilc.paper`     our numbers beside the paper's, with what each rests on
-- :mod:`vfilc.plots`     the paper's figure kinds
-- :mod:`vfilc.video`     rollout videos from saved states, and their checks in the book
-- :mod:`vfilc.reproduce` notebooks through papermill, then the book
+| layer | module | what it holds |
+|---|---|---|
+| core | vfilc.core.determinism | the CPU-dependent library choices, pinned (imported first) |
+| core | vfilc.core.config | every experiment parameter, validated in one place |
+| core | vfilc.core.cache | content-keyed stores, code keys, atomic files |
+| core | vfilc.core.parallel | worker pools and Dask, sweeps that resume, clean stops |
+| ilc | vfilc.ilc.law | the PID-type iterative learning control of equation 1 |
+| ilc | vfilc.ilc.frequency | the real motion frequency from peak intervals |
+| ilc | vfilc.ilc.stability | the ILC's stability map, predicted and observed convergence |
+| ilc | vfilc.ilc.extrapolation | the extrapolation curve over a grid of commands; the local slope |
+| ilc | vfilc.ilc.toyplant | a saturating toy plant: the law studied without the robot |
+| ilc | vfilc.ilc.sweeps | sweeps of the toy plant |
+| sim | vfilc.sim.robot | the MuJoCo CRANE-X7 leader and follower (J3 locked), servos, bus |
+| sim | vfilc.sim.control | DOB, RFOB and four-channel bilateral control at 500 Hz |
+| sim | vfilc.sim.operator | the simulated human operator holding the leader |
+| sim | vfilc.sim.loop | the per-tick loop: model step, controller, servos, physics, task checks |
+| sim | vfilc.sim.tasks | a task's scene by name: ``make_task(task, condition, mode, seed)`` |
+| sim | vfilc.sim.tasks.trajectory | the hand's kinematics and the operator's phase trajectory |
+| sim | vfilc.sim.tasks.kernel | the per-tick task checks, compiled: grasp lock, work, faults |
+| sim | vfilc.sim.tasks.base | what every scene shares: placement, grasp, termination, verdict |
+| sim | vfilc.sim.tasks.wiping | the wiping scene: eraser, surface heights, round trips |
+| sim | vfilc.sim.tasks.mixing | the mixing scene: free mortar, grains, spill |
+| sim | vfilc.sim.tasks.shaking | the shaking scene: test tube, lumped water, speed limit |
+| sim | vfilc.sim.rollout | the saved states of one attempt, for its video |
+| learning | vfilc.learning.vfil | VFIL resampling and the non-VFIL baseline |
+| learning | vfilc.learning.model | the LSTM's layout, normalisation, network and files |
+| learning | vfilc.learning.train | training: windows, Adam, checkpoints that resume, plateau rule |
+| learning | vfilc.learning.step | the trained model one step at a time (numba, no BLAS) |
+| learning | vfilc.learning.training | datasets from the demonstrations, schedules, trained models |
+| runs | vfilc.runs.demos | demonstrations by the simulated operator, stored in Parquet |
+| runs | vfilc.runs.experiment | autonomous runs: the model's clock and zeroth-order hold; trials |
+| runs | vfilc.runs.protocol | the protocol's and the ablation's trials, run once and stored |
+| runs | vfilc.runs.baseline | the fair non-VFIL baseline, chosen at the demonstrated frequencies |
+| runs | vfilc.runs.beyond | the experiments past the paper: grid, per-cycle ILC, D filter |
+| runs | vfilc.runs.replay | a recorded demonstration in the model's place: the plant alone |
+| runs | vfilc.runs.measures | what a run is judged by: errors, paired reductions, rates, failures |
+| runs | vfilc.runs.scaling | the cost of trials as their number grows (the bench) |
+| media | vfilc.media.render | offscreen frames of saved states, labelled panels, H.264 clips |
+| media | vfilc.media.mp4 | what an MP4 file holds, and whether the book can play it |
+| media | vfilc.media.clips | the book's clips: which demonstration and trial each shows |
+| book | vfilc.book.report | what a run shows, computed for the chapters' text |
+| book | vfilc.book.paper | our numbers beside the paper's, with what each rests on |
+| book | vfilc.book.plots | the paper's figure kinds |
+| book | vfilc.book.notebook | the chapters' parameters and their checks |
+| book | vfilc.book.checks | figures and outputs of the built chapters, checked |
+| book | vfilc.book.videos | videos published beside their pages, and the pages' videos checked |
+| book | vfilc.book.reproduce | notebooks through papermill, then the book (the CLI) |
 """
 
-from . import determinism as _determinism
+from vfilc.core import determinism as _determinism
 
 # before numpy, torch or numba load: their kernels are pinned to what every AVX2 CPU runs
 _determinism.pin()
+
+#: the layers, lowest first: a module imports only its own layer and lower ones
+LAYERS: tuple[str, ...] = ("core", "ilc", "sim", "learning", "runs", "media", "book")
 
 __version__ = "0.1.0"

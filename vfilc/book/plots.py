@@ -1,0 +1,282 @@
+"""The paper's figure kinds, drawn from tidy results tables.
+
+Every function takes a pandas table with one row per attempt (columns
+``iteration``, ``f_res``, ``f_cmd``, ``success`` and ``trial`` at least) and
+an Axes to draw on; failed attempts are left out of the per-iteration
+statistics, as they are left out of the ILC.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+
+__all__ = [
+    "COLORS",
+    "per_iteration_stats",
+    "plot_frequency_per_iteration",
+    "plot_abs_error_per_iteration",
+    "figure_grid",
+    "plot_baseline",
+    "legend",
+    "STAGE_LABELS",
+    "plot_extrapolation_curve",
+    "plot_success_rate",
+    "plot_stability_map",
+]
+
+#: one colour per group (gain set or method), stable across chapters
+COLORS: dict[str, str] = {
+    "basic": "#1f77b4",
+    "large_kp": "#ff7f0e",
+    "large_ki": "#2ca02c",
+    "large_kd": "#9467bd",
+    "vfilc": "#1f77b4",
+    "non_vfil": "#7f7f7f",
+    "vfil": "#17becf",
+    "per_cycle": "#d62728",
+}
+
+
+def per_iteration_stats(df: pd.DataFrame, value: str = "f_res") -> pd.DataFrame:
+    """Mean, std, lowest, highest and count of ``value`` over trials, per iteration,
+    successes only.
+
+    ``value`` may be ``"abs_error"``, computed as ``|f_cmd - f_res|``.
+    """
+    ok = df[df["success"]].copy()
+    if value == "abs_error":
+        ok["abs_error"] = (ok["f_cmd"] - ok["f_res"]).abs()
+    g = ok.groupby("iteration")[value]
+    return pd.DataFrame(
+        {"mean": g.mean(), "std": g.std(ddof=0), "min": g.min(), "max": g.max(), "n": g.count()}
+    )
+
+
+def _groups(df: pd.DataFrame, by: str | None) -> list[tuple[str, pd.DataFrame]]:
+    if by is None:
+        return [("", df)]
+    return [(str(k), d) for k, d in df.groupby(by, sort=False)]
+
+
+def _draw(
+    ax: Axes, df: pd.DataFrame, value: str, by: str | None, order: Sequence[str] | None
+) -> None:
+    groups = _groups(df, by)
+    if order is not None:
+        rank = {k: i for i, k in enumerate(order)}
+        groups.sort(key=lambda kv: rank.get(kv[0], len(rank)))
+    width = 0.5
+    for gi, (name, d) in enumerate(groups):
+        st = per_iteration_stats(d, value)
+        shift = (gi - (len(groups) - 1) / 2) * width / max(1, len(groups))
+        color = COLORS.get(name)
+        # the spread the mean rests on: the lowest to the highest trial (never below zero
+        # for an error, unlike a standard deviation), and n where fewer trials than the
+        # setting ran succeeded at that iteration
+        ax.errorbar(
+            st.index + shift,
+            st["mean"],
+            yerr=[st["mean"] - st["min"], st["max"] - st["mean"]],
+            marker="o",
+            ms=4,
+            capsize=2,
+            lw=1.2,
+            color=color,
+            label=name or None,
+        )
+        ran = int(d.groupby([c for c in ("condition", "trial") if c in d]).ngroups)
+        for it, row in st.iterrows():
+            if int(row["n"]) < ran:
+                ax.annotate(f"{int(row['n'])}", (it + shift, row["max"]), fontsize=6,
+                            color=color, xytext=(0, 2), textcoords="offset points",
+                            ha="center", va="bottom")  # fmt: skip
+    ax.set_xlabel("iteration")
+    iters = sorted(df["iteration"].unique())
+    if iters:
+        ax.set_xticks(iters)
+
+
+def plot_frequency_per_iteration(
+    ax: Axes,
+    df: pd.DataFrame,
+    *,
+    by: str | None = None,
+    order: Sequence[str] | None = None,
+    title: str | None = None,
+) -> Axes:
+    """Real motion frequency per iteration (mean, lowest to highest trial), command as red
+    dashes; a small number beside a point is how many trials it rests on, where fewer."""
+    _draw(ax, df, "f_res", by, order)
+    for f_cmd in sorted(df["f_cmd"].unique()):
+        ax.axhline(f_cmd, color="red", ls="--", lw=1.2, zorder=0)
+    ax.set_ylabel("real frequency $f^{res}$ (Hz)")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def plot_abs_error_per_iteration(
+    ax: Axes,
+    df: pd.DataFrame,
+    *,
+    by: str | None = None,
+    order: Sequence[str] | None = None,
+    title: str | None = None,
+) -> Axes:
+    """Absolute frequency error ``|f_cmd - f_res|`` per iteration (mean, lowest to highest
+    trial; a small number: the trials it rests on, where fewer than ran)."""
+    _draw(ax, df, "abs_error", by, order)
+    ax.set_ylabel("$|f^{cmd} - f^{res}|$ (Hz)")
+    ax.set_ylim(bottom=0.0)
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def figure_grid(nrows: int, ncols: int, *, width: float = 11.0, row_height: float = 3.0):
+    """A figure with a grid of axes sized for the book's column width."""
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(width, row_height * nrows), squeeze=False, constrained_layout=True
+    )
+    return fig, np.asarray(axes)
+
+
+def plot_baseline(
+    ax: Axes, df: pd.DataFrame, value: str = "f_res", *, label: str = "non-VFIL"
+) -> Axes:
+    """A one-iteration baseline (non-VFIL) as a grey band across the iteration axis.
+
+    The line is the mean over its successful trials, the band their lowest to highest;
+    nothing is drawn if none succeeded.
+    """
+    ok = df[df["success"]]
+    if ok.empty:
+        return ax
+    v = (ok["f_cmd"] - ok["f_res"]).abs() if value == "abs_error" else ok["f_res"]
+    mean, vmin, vmax = float(v.mean()), float(v.min()), float(v.max())
+    lo, hi = ax.get_ylim()
+    ax.axhline(mean, color=COLORS["non_vfil"], ls=":", lw=1.5, label=label)
+    ax.axhspan(vmin, vmax, color=COLORS["non_vfil"], alpha=0.15, lw=0)
+    # a panel whose limits were fixed before (an error axis from 0) still shows the band
+    pad = 0.05 * max(hi - lo, vmax - vmin, abs(mean), 1e-9)
+    ax.set_ylim(min(lo, vmin - pad), max(hi, vmax + pad))
+    return ax
+
+
+def legend(ax: Axes, **kwargs: object) -> None:
+    """A legend, if anything on ``ax`` has a label (no warning on an empty panel)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(handles, labels, **kwargs)
+
+
+# --- beyond the paper ------------------------------------------------------------
+
+#: how the three curves of :func:`vfilc.ilc.extrapolation.extrapolation_summary` are named in
+#: figures
+STAGE_LABELS: dict[str, str] = {
+    "non_vfil": "non-VFIL",
+    "vfil": "VFIL (iteration 1)",
+    "vfilc": "VFILC (last iteration)",
+}
+
+
+def plot_extrapolation_curve(
+    ax: Axes,
+    summary: pd.DataFrame,
+    *,
+    band: tuple[float, float] | None = None,
+    speed_limit: float | None = None,
+    title: str | None = None,
+) -> Axes:
+    """Real frequency against the command, one curve per stage (mean +- std over trials).
+
+    ``band`` shades the demonstrated frequencies; ``speed_limit`` marks the
+    lowest command at which the speed limit was hit.
+    """
+    lo = float(summary["f_cmd"].min())
+    hi = float(summary["f_cmd"].max())
+    ax.plot([lo, hi], [lo, hi], color="0.6", ls=":", lw=1, label="$f^{res} = f^{cmd}$")
+    if band is not None:
+        ax.axvspan(*band, color="0.85", lw=0, zorder=0, label="demonstrated")
+    if speed_limit is not None and np.isfinite(speed_limit):
+        ax.axvline(speed_limit, color="red", ls="--", lw=1, label="speed limit hit")
+    for k, (stage, label) in enumerate(STAGE_LABELS.items()):
+        d = summary[summary["stage"] == stage].sort_values("f_cmd")
+        shift = (k - 1) * 0.006 * (hi - lo)
+        ax.errorbar(
+            d["f_cmd"] + shift,
+            d["f_res_mean"],
+            yerr=d["f_res_std"].fillna(0.0),
+            marker="o",
+            ms=4,
+            capsize=2,
+            lw=1.2,
+            color=COLORS[stage],
+            label=label,
+        )
+    ax.set_xlabel("command $f^{cmd}$ (Hz)")
+    ax.set_ylabel("real frequency $f^{res}$ (Hz)")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def plot_success_rate(ax: Axes, summary: pd.DataFrame, *, title: str | None = None) -> Axes:
+    """Success rate (successful over attempted iterations) against the command, per stage."""
+    for stage, label in STAGE_LABELS.items():
+        d = summary[summary["stage"] == stage].sort_values("f_cmd")
+        ax.plot(
+            d["f_cmd"], 100 * d["success_rate"], marker="o", ms=4, color=COLORS[stage], label=label
+        )
+    ax.set_xlabel("command $f^{cmd}$ (Hz)")
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(-5, 105)
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def plot_stability_map(ax: Axes, smap: pd.DataFrame, *, vmax: float = 1.6):
+    """Spectral radius over (slope, gain scale) from :func:`vfilc.ilc.stability.stability_map`.
+
+    Filled contours of ``rho`` (clipped at ``vmax``) and the line ``rho = 1``
+    in black; returns the contour set for a colour bar.
+    """
+    piv = smap.pivot(index="scale", columns="slope", values="rho").sort_index()
+    s = piv.columns.to_numpy(dtype=float)
+    c = piv.index.to_numpy(dtype=float)
+    rho = np.clip(piv.to_numpy(dtype=float), 0.0, vmax)
+    cs = ax.contourf(s, c, rho, levels=np.linspace(0.0, vmax, 17), cmap="viridis")
+    ax.contour(s, c, rho, levels=[1.0], colors="k", linewidths=1.5)
+    ax.set_xlabel("plant slope $s$")
+    ax.set_ylabel("gain scale $c$")
+    return cs
+
+
+def plot_scaling(ax: Axes, table: pd.DataFrame) -> Axes:
+    """Wall time of the benchmark sweeps of :func:`vfilc.runs.scaling.measure_scaling`: one worker
+    against the number of trials (with the line through the origin and the mean cost per
+    trial), and the largest sweep on two workers and on the Dask cluster."""
+    one = table[table["workers"] == 1].sort_values("trials")
+    per = float((one["wall_s"] / one["trials"]).mean())
+    n_max = float(table["trials"].max())
+    ax.plot([0, n_max], [0, per * n_max], color="0.6", ls="--", lw=1,
+            label=f"linear: {per:.1f} s per trial")  # fmt: skip
+    ax.plot(one["trials"], one["wall_s"], "o-", color="#1f77b4", label="1 worker")
+    for (name, g), marker in zip(table[table["workers"] > 1].groupby("executor"), "s^D",
+                                 strict=False):  # fmt: skip
+        r = g.iloc[0]
+        ax.plot([r["trials"]], [r["wall_s"]], marker, ms=8,
+                label=f"{name}: {r['speedup']:.2f}x")  # fmt: skip
+    ax.set_xlabel("benchmark trials in the sweep")
+    ax.set_ylabel("wall time (s)")
+    ax.set_xlim(0, n_max * 1.08)
+    ax.set_ylim(0, None)
+    ax.legend(fontsize=8)
+    return ax

@@ -1,0 +1,348 @@
+"""What a task's run shows, computed from its results table for the chapters' text.
+
+Every sentence a chapter prints about its results comes from here or from
+:mod:`vfilc.book.paper`, never typed: the failures and what they were
+(:func:`failure_table`), how many trials reached their last iteration (:func:`reach_table`),
+the error from the first to the last iteration per setting (:func:`error_table`), and the
+ILC's convergence per gain set against the prediction of the measured plant slope
+(:func:`convergence_table`), which ties a task's iterations to the ILC chapter's analysis.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+import pandas as pd
+
+from vfilc.core.config import GAIN_SETS, check_task
+from vfilc.ilc.extrapolation import estimate_slope
+from vfilc.ilc.law import REFERENCE_FAILURE
+from vfilc.ilc.stability import classify_convergence, predict_convergence
+
+__all__ = [
+    "findings",
+    "failure_table",
+    "reach_table",
+    "error_table",
+    "measured_slope",
+    "convergence_table",
+    "fmt_failures",
+    "fixed_reference_noise",
+    "departures",
+]
+
+_SETTING = ["method", "f_cmd", "condition"]
+
+
+def fmt_failures(kinds: pd.Series | list[str]) -> str:
+    """``"speed_limit 12, grasp_lost 1"`` (most frequent first), ``"none"`` when empty."""
+    c = Counter(str(k) for k in kinds if k)
+    return ", ".join(f"{k} {n}" for k, n in c.most_common()) or "none"
+
+
+def failure_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per method, command and condition: attempts, successes, success rate (%) and the
+    failures by kind."""
+    rows = []
+    for key, d in table.groupby(_SETTING, sort=True):
+        bad = d[~d.success.astype(bool)]
+        rows.append(dict(zip(_SETTING, key, strict=True), attempts=len(d),
+                         successes=int(d.success.sum()),
+                         **{"success rate (%)": round(100 * d.success.mean(), 1),
+                            "failures": fmt_failures(bad.failure)}))  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def reach_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per VFILC setting (command, condition, gain set): trials, and how many reached their
+    last iteration within the retry cap."""
+    vf = table[table.method == "vfilc"]
+    rows = []
+    for (f, c, g), d in vf.groupby(["f_cmd", "condition", "gain_set"], sort=True):
+        last = int(d.n_iterations.max()) if "n_iterations" in d else int(d.iteration.max())
+        per = d.groupby("trial")
+        reached = sum(bool(((t.iteration == last) & t.success).any()) for _, t in per)
+        rows.append({"f_cmd": f, "condition": c, "gain_set": g, "trials": per.ngroups,
+                     "reached last iteration": reached, "last iteration": last})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def error_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per VFILC setting: mean |f_cmd - f_res| at iteration 1 and at the last iteration over
+    the trials that reached it (paired), and the non-VFIL baseline's at the same command."""
+    vf = table[table.method == "vfilc"]
+    nv = table[(table.method == "non_vfil") & table.success.astype(bool)]
+    rows = []
+    for (f, c, g), d in vf.groupby(["f_cmd", "condition", "gain_set"], sort=True):
+        last = int(d.n_iterations.max()) if "n_iterations" in d else int(d.iteration.max())
+        ok = d[d.success.astype(bool)]
+        e = (ok.f_cmd - ok.f_res).abs()
+        e1 = e[ok.iteration == 1].groupby(ok.trial[ok.iteration == 1]).mean()
+        eN = e[ok.iteration == last].groupby(ok.trial[ok.iteration == last]).mean()
+        both = e1.index.intersection(eN.index)
+        b = nv[(nv.f_cmd == f) & (nv.condition == c)]
+        rows.append({
+            "f_cmd": f, "condition": c, "gain_set": g,
+            "|e| iteration 1": float(e1[both].mean()) if len(both) else math.nan,
+            "|e| last iteration": float(eN[both].mean()) if len(both) else math.nan,
+            "paired trials": len(both), "trials": d.trial.nunique(),
+            "|e| non-VFIL": float((b.f_cmd - b.f_res).abs().mean()) if len(b) else math.nan,
+        })  # fmt: skip
+    out = pd.DataFrame(rows)
+    if len(out):
+        out["reduction (%)"] = 100 * (1 - out["|e| last iteration"] / out["|e| iteration 1"])
+    return out
+
+
+def measured_slope(table: pd.DataFrame, f_cmd: float, condition: str):
+    """The plant's slope df_res/df_ref at a command, from every successful VFILC attempt
+    there (all gain sets: their references spread around the command), by least squares
+    (:func:`vfilc.ilc.extrapolation.estimate_slope`); None with fewer than three references."""
+    d = table[(table.method == "vfilc") & (table.f_cmd == f_cmd) & (table.condition == condition)]
+    d = d[d.success.astype(bool)]
+    if d.f_ref.round(6).nunique() < 3:
+        return None
+    return estimate_slope(d.f_ref.to_numpy(), d.f_res.to_numpy())
+
+
+def fixed_reference_noise(table: pd.DataFrame, f_cmd: float, condition: str) -> float:
+    """Standard deviation of ``f_res`` at one fixed reference: VFILC's first iterations at the
+    command, which every trial and gain set runs at ``f_ref = f_cmd`` (NaN with fewer than
+    three).  It is the noise :func:`vfilc.ilc.stability.classify_convergence` asks for; the slope
+    fit's residual is not, where the plant's response is far from a line."""
+    d = table[
+        (table.method == "vfilc")
+        & np.isclose(table.f_cmd, f_cmd)
+        & (table.condition == condition)
+        & (table.iteration == 1)
+    ]
+    f = d[d.success.astype(bool)].f_res.to_numpy(dtype=float)
+    f = f[np.isfinite(f)]
+    return float(np.std(f, ddof=1)) if f.size >= 3 else math.nan
+
+
+def convergence_table(table: pd.DataFrame, task: str) -> pd.DataFrame:
+    """Per command, condition and gain set: the measured slope (:func:`measured_slope`), the
+    spectral radius of the ILC's error recursion at it and the prediction
+    (:func:`vfilc.ilc.stability.predict_convergence`), the observed behaviour over the trials'
+    iterations (:func:`vfilc.ilc.stability.classify_convergence`, with the noise of ``f_res`` at
+    the command itself, :func:`fixed_reference_noise`, or the slope fit's residual where too
+    few first iterations succeeded), and the sign flips of the error from one iteration to
+    the next."""
+    check_task(task)
+    rows = []
+    vf = table[table.method == "vfilc"]
+    for (f, c), d in vf.groupby(["f_cmd", "condition"], sort=True):
+        est = measured_slope(table, f, c)
+        noise = fixed_reference_noise(table, f, c)
+        if not math.isfinite(noise) and est is not None:
+            noise = est.residual_std
+        for g, dg in d.groupby("gain_set", sort=False):
+            ok = dg[dg.success.astype(bool)]
+            errs = ok.assign(error=ok.f_cmd - ok.f_res)[["trial", "iteration", "error"]]
+            row = {"f_cmd": f, "condition": c, "gain_set": g,
+                   "trials": dg.trial.nunique()}  # fmt: skip
+            if est is not None:
+                pred = predict_convergence(est.slope, GAIN_SETS[g], slope_se=est.stderr)
+                row.update({"slope": est.slope, "slope_se": est.stderr, "rho": pred.rho,
+                            "predicted": pred.verdict})  # fmt: skip
+            else:
+                row.update({"slope": math.nan, "slope_se": math.nan, "rho": math.nan,
+                            "predicted": "no slope"})  # fmt: skip
+            if len(errs) and est is not None and errs.iteration.nunique() >= 3:
+                obs = classify_convergence(errs, noise)
+                row.update({"observed": obs.verdict, "sign flips": obs.flip_fraction,
+                            "late RMS error": obs.rms_late})  # fmt: skip
+            else:
+                row.update({"observed": "too few iterations", "sign flips": math.nan,
+                            "late RMS error": math.nan})  # fmt: skip
+            spread = ok[ok.iteration >= max(2, ok.iteration.max() - 2)].groupby("iteration")
+            row["late spread (Hz)"] = float(spread.f_res.std().mean()) if len(ok) else math.nan
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _hz(x: float) -> str:
+    return f"{x:.3f} Hz" if math.isfinite(x) else "n/a"
+
+
+def findings(task: str, table: pd.DataFrame) -> str:
+    """The chapter's "what this shows" as Markdown, every number computed from ``table``."""
+    check_task(task)
+    err = error_table(table)
+    reach = reach_table(table)
+    fails = failure_table(table)
+    conv = convergence_table(table, task)
+    out = []
+    # 1. the error, first to last iteration, basic gains
+    for _, r in err[err.gain_set == "basic"].iterrows():
+        red = r["reduction (%)"]
+        line = (
+            f"* **{r.f_cmd:g} Hz, {r.condition}**: plain VFIL (iteration 1) errs by "
+            f"{_hz(r['|e| iteration 1'])}, VFILC's last iteration by "
+            f"{_hz(r['|e| last iteration'])} (paired over {r['paired trials']} of {r.trials} "
+            "trials"
+        )
+        line += f", a {red:.0f} % reduction)" if math.isfinite(red) else ")"
+        line += f"; non-VFIL errs by {_hz(r['|e| non-VFIL'])}."
+        out.append(line)
+    text = "**The error over the iterations** (basic gains):\n\n" + "\n".join(out)
+    # 2. trials that reached their last iteration
+    short = reach[reach["reached last iteration"] < reach.trials]
+    if short.empty:
+        text += (
+            "\n\nEvery VFILC trial reached its last iteration within the retry cap "
+            f"({int(reach.trials.sum())} trials)."
+        )
+    else:
+        parts = [
+            f"{r.f_cmd:g} Hz {r.condition} {r.gain_set}: {r['reached last iteration']} of "
+            f"{r.trials}"
+            for _, r in short.iterrows()
+        ]
+        text += (
+            "\n\nNot every trial reached its last iteration within the retry cap: "
+            + "; ".join(parts)
+            + "."
+        )
+    # 3. failures by kind
+    lines = [
+        f"* {r.method} at {r.f_cmd:g} Hz, {r.condition}: {r.attempts - r.successes} of "
+        f"{r.attempts} attempts failed ({r.failures})."
+        for _, r in fails.iterrows()
+        if r.failures != "none"
+    ]
+    text += ("\n\n**Failures:**\n\n" + "\n".join(lines)) if lines else "\n\nNo attempt failed."
+    vf = table[table.method == "vfilc"]
+    grasp = vf[vf.failure.astype(str).str.startswith("grasp")]
+    if len(grasp):
+        ok = vf[vf.success.astype(bool)]
+        text += (
+            f"\n\nThe grasp failures of VFILC came at a mean reference of "
+            f"{grasp.f_ref.mean():.2f} Hz (successful attempts: {ok.f_ref.mean():.2f} Hz): "
+            "the reference speeds up the whole motion, the approach and the grasp included."
+        )
+    # 4. convergence against the measured slope
+    lines = []
+    for _, r in conv.iterrows():
+        if not math.isfinite(r.slope):
+            continue
+        flips = r["sign flips"]
+        lines.append(
+            f"* {r.f_cmd:g} Hz, {r.condition}, {r.gain_set}: slope {r.slope:.2f} ± "
+            f"{r.slope_se:.2f}, spectral radius {r.rho:.2f} (predicted: {r.predicted}); "
+            f"observed: {r.observed.replace('_', ' ')}"
+            + (
+                f", the error changed sign in {100 * flips:.0f} % of successive iterations"
+                if math.isfinite(flips)
+                else ""
+            )
+            + "."
+        )
+    if lines:
+        text += (
+            "\n\n**Convergence against the plant's measured slope** "
+            "$s = \\mathrm{d}f^{res}/\\mathrm{d}f^{ref}$ (least squares over every "
+            "successful attempt at the command; the ILC chapter's recursion converges where "
+            "the spectral radius is below 1):\n\n" + "\n".join(lines)
+        )
+    return text
+
+
+def _plain(v: float, unit: str) -> str:
+    if not math.isfinite(v):
+        return "n/a"
+    return f"{v:.0f} %" if unit == "%" else f"{v:.3g} {unit}"
+
+
+def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
+    """Where this run departs from the paper, and what in the run explains it, as Markdown.
+
+    ``cmp`` is :func:`vfilc.book.paper.compare`'s table.  A row departs where ours is off the
+    paper's by more than a quarter of it (or of 0.02 Hz, for errors near zero), or where
+    ours could not be computed; each is listed with what ours rests on.  The explanations
+    below the list are computed from ``table``: the fastest motion the plant made at the
+    extrapolated command, the references the ILC asked for there, and the failures."""
+    spec = check_task(task)
+    rows = cmp[(cmp.task == spec.name) & np.isfinite(cmp.paper.astype(float))]
+    out = []
+    for r in rows.itertuples():
+        p, o = float(r.paper), float(r.ours)
+        scale = max(abs(p), 0.02 if r.unit == "Hz" else 1.0)
+        if math.isfinite(o) and abs(o - p) <= 0.25 * scale:
+            continue
+        out.append(
+            f"* {r.setting}, {r.metric}: paper {_plain(p, r.unit)}, ours "
+            f"{_plain(o, r.unit)} ({r.basis})."
+        )
+    text = "**Where this run departs from the paper:**\n\n"
+    text += "\n".join(out) if out else "* nowhere by more than a quarter of the paper's value."
+    f_hi = max(spec.trial_freqs)
+    vf = table[(table.method == "vfilc") & np.isclose(table.f_cmd, f_hi)]
+    ok = vf[vf.success.astype(bool)]
+    why = []
+    if len(ok):
+        first = ok[ok.iteration == 1].f_res
+        near = ok[(ok.f_ref >= f_hi) & (ok.f_ref <= 2.0 * f_hi)]
+        top = near.loc[near.f_res.idxmax()] if len(near) else None
+        why.append(
+            f"At {f_hi:g} Hz plain VFIL (iteration 1) moved at {first.mean():.3f} Hz on average "
+            f"({len(first)} attempts, {first.min():.3f} to {first.max():.3f} Hz)."
+        )
+        if top is not None and top.f_res < f_hi:
+            why.append(
+                f"No successful attempt with a reference from {f_hi:g} to {2 * f_hi:g} Hz "
+                f"reached the command: the fastest moved at {top.f_res:.3f} Hz (reference "
+                f"{top.f_ref:.3f} Hz)."
+            )
+            past = near[near.f_ref > top.f_ref]
+            if len(past) >= 3 and past.f_res.median() < top.f_res - 0.05:
+                why.append(
+                    f"The {len(past)} successful attempts with a higher reference in that range "
+                    f"moved at a median {past.f_res.median():.3f} Hz: past its fastest motion "
+                    "the plant slows as the reference rises, so equation 1, whose summed error "
+                    "only grows there, keeps raising the reference and the motion breaks up."
+                )
+        hi_ref = vf.f_ref[np.isfinite(vf.f_ref)]
+        why.append(
+            f"The references the ILC asked for there ranged from {hi_ref.min():.3f} to "
+            f"{hi_ref.max():.3f} Hz."
+        )
+        wild = ok[ok.f_res > 2.0 * f_hi]
+        if len(wild):
+            why.append(
+                f"{len(wild)} successful attempts were measured above {2 * f_hi:g} Hz "
+                f"(up to {wild.f_res.max():.2f} Hz): a fast small motion of the measuring "
+                "joint that the task's criterion counts as its periodic motion; they are kept "
+                "as measured, and each sends the next reference far down."
+            )
+    if "spillage_g" in table.columns:
+        per = table.groupby(["method", "condition", "f_cmd", "trial"]).spillage_g.sum()
+        mean = per.groupby(level=[0, 1, 2]).mean()
+        each = "; ".join(f"{m} {c} {f:g} Hz {v:.2f} g" for (m, c, f), v in mean.items())
+        why.append(
+            f"Spilled per trial on average: {each}. The scene is reset between iterations, so "
+            "a trial's spill is the sum of its attempts' own."
+        )
+    nv = table[(table.method == "non_vfil") & np.isclose(table.f_cmd, f_hi)]
+    if len(nv) and not nv.success.astype(bool).any():
+        why.append(
+            f"The non-VFIL baseline failed every one of its {len(nv)} attempts at {f_hi:g} Hz "
+            f"({fmt_failures(nv.failure)}): given a label it never saw, its motion never "
+            "started, so no error against it can be computed there."
+        )
+    failed = vf[~vf.success.astype(bool)]
+    if len(failed):
+        why.append(
+            f"VFILC's failed attempts at {f_hi:g} Hz: {fmt_failures(failed.failure)} "
+            f"(of {len(vf)}); `{REFERENCE_FAILURE}` counts an iteration that was not run, "
+            "and the success rates above include it as a failed attempt."
+            if (failed.failure == REFERENCE_FAILURE).any()
+            else f"VFILC's failed attempts at {f_hi:g} Hz: {fmt_failures(failed.failure)} "
+            f"(of {len(vf)})."
+        )
+    if why:
+        text += "\n\n**What in the run explains it:** " + " ".join(why)
+    return text

@@ -1,0 +1,560 @@
+"""From demonstrations to trained models: the VFIL and non-VFIL datasets and their training.
+
+For every task the paper trains two models on the same demonstrations:
+
+* **VFIL** -- each demonstration of motion frequency ``f`` is normalised to the
+  task's base frequency ``f0`` (:func:`vfilc.learning.vfil.vfil_resample`: linear
+  interpolation to ``500 f / f0`` Hz, every 20th sample at 20 offsets,
+  velocities scaled by ``f0 / f``);
+* **non-VFIL** -- the same demonstrations simply taken down to 25 Hz at 20
+  offsets (:func:`vfilc.learning.vfil.non_vfil_resample`).
+
+Both carry the demonstration's metronome frequency as the label.  A model's
+inputs are the label and the follower's response; its outputs are the leader's
+and the follower's response of the next model step (:mod:`vfilc.learning.model`).
+
+Training results are kept in a content-keyed folder
+``data/models/<task>_<method>/<key>/`` (:class:`vfilc.core.cache.Store`): the key
+hashes the demonstrations, the schedule and the code, so a changed parameter
+retrains and an unchanged one reuses; the checkpoint inside lets an
+interrupted training resume where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import numbers
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from vfilc.core import determinism
+from vfilc.core.cache import Store, describe_reuse, stage_code_key
+from vfilc.core.config import (
+    DATA_DIR,
+    MODEL_HZ,
+    WARMUP_STEPS,
+    ConfigError,
+    Profile,
+    check_method,
+    check_positive_int,
+    check_profile,
+    check_seed,
+    check_task,
+    resolve_device,
+)
+from vfilc.learning import model as model_mod
+from vfilc.learning import vfil as vfil_mod
+from vfilc.learning.model import INPUT_NAMES, OUTPUT_NAMES, save_model
+from vfilc.learning.step import load_task_model
+from vfilc.learning.train import PlateauStop, TrainResult, train
+
+__all__ = [
+    "VELOCITY_COLUMNS",
+    "demo_matrix",
+    "sequences_from_demo",
+    "build_dataset",
+    "TrainingSchedule",
+    "schedule_for",
+    "fit",
+    "load_demos",
+    "train_task_model",
+    "is_trained",
+    "load_task_model",
+    "train_job",
+    "TrainedModels",
+    "epoch_seconds",
+    "estimate_training",
+    "train_all",
+]
+
+#: Positions of the angular velocities within :data:`vfilc.learning.model.OUTPUT_NAMES`.
+VELOCITY_COLUMNS: tuple[int, ...] = tuple(
+    i for i, n in enumerate(OUTPUT_NAMES) if n.endswith("_dq")
+)
+_FOLLOWER_COLUMNS: tuple[int, ...] = tuple(OUTPUT_NAMES.index(n) for n in INPUT_NAMES[1:])
+
+
+def demo_matrix(demo: pd.DataFrame) -> np.ndarray:
+    """The 42 response columns of a demonstration, in :data:`OUTPUT_NAMES` order."""
+    missing = [c for c in OUTPUT_NAMES if c not in demo.columns]
+    if missing:
+        raise ConfigError(
+            f"demonstration lacks columns {missing[:4]}{'...' if len(missing) > 4 else ''}"
+        )
+    return demo[list(OUTPUT_NAMES)].to_numpy(dtype=float)
+
+
+def sequences_from_demo(
+    demo: pd.DataFrame,
+    frequency: float,
+    method: str,
+    f0: float,
+    *,
+    max_s: float | None = None,
+    warmup: int = WARMUP_STEPS,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Cut one demonstration into model input and output sequences (one per offset).
+
+    ``frequency`` is the demonstration's motion frequency (its label);
+    ``max_s`` drops the part after that many seconds (the paper keeps the
+    first 100 s of each shaking demonstration).  Each sequence starts with
+    ``warmup`` copies of its first sample (the arm at rest): an autonomous run
+    feeds the model the same rest before it starts (:class:`ModelLeader`), so
+    that the recurrent state is already settled when the task begins.
+    """
+    method = check_method(method)
+    x = demo_matrix(demo)
+    if max_s is not None:
+        x = x[: int(round(max_s * 500))]
+    if method == "vfilc":
+        eps = vfil_mod.vfil_resample(x, frequency, f0, velocity_cols=VELOCITY_COLUMNS)
+    else:
+        eps = vfil_mod.non_vfil_resample(x, frequency)
+    ins, outs = [], []
+    for e in eps:
+        data = np.vstack([np.repeat(e.data[:1], warmup, axis=0), e.data]) if warmup else e.data
+        label = np.full((len(data), 1), e.label)
+        ins.append(np.hstack([label, data[:, _FOLLOWER_COLUMNS]]))
+        outs.append(data)
+    return ins, outs
+
+
+def build_dataset(
+    demos: Sequence[tuple[pd.DataFrame, float]], task: str, method: str
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """All training sequences of a task for one method, from ``(demo, frequency)`` pairs."""
+    spec = check_task(task)
+    max_s = spec.extra.get("max_demo_s")
+    ins: list[np.ndarray] = []
+    outs: list[np.ndarray] = []
+    for demo, f in demos:
+        i, o = sequences_from_demo(demo, f, method, spec.f0, max_s=max_s)
+        ins += i
+        outs += o
+    if not ins:
+        raise ConfigError(f"no demonstrations to build the {task} {method} dataset from")
+    return ins, outs
+
+
+@dataclass(frozen=True)
+class TrainingSchedule:
+    """How one model is trained (the paper: 5000 epochs of whole episodes, lr 1e-4, batch 20).
+
+    The profile sets the epochs, the windows (or whole episodes), the layer count, the
+    learning rate, the batch size, the device and whether to stop at a plateau
+    (:func:`schedule_for`).  Two cores allow a few dozen epochs of windows, not thousands, and
+    ``full`` and ``ci`` are built for that (see the deviations page): a learning rate ten
+    times the paper's, because at 1e-4 the models had not left their first plateau after 20
+    epochs; batches of 5 windows, because one thread computes a window-step at the same cost
+    in batches of 5 as of 20, so four times the updates come free; and at most ``epochs``
+    epochs, fewer where the loss levels off (:class:`vfilc.learning.PlateauStop`:
+    ``patience``,
+    ``min_improvement``), ending on ``final_epochs`` epochs at ``final_lr_factor`` times the
+    rate.  The ``paper`` profile runs the paper's schedule to its end.
+    """
+
+    epochs: int  #: the most epochs a model trains
+    window: int | None  #: model steps per training window; None: whole episodes
+    windows_per_sequence: int | None
+    num_layers: int
+    anchored: bool = True  #: one window per sequence starts at the beginning of the task
+    input_noise: float = 0.1  #: std of the noise on the standardised follower inputs
+    label_noise: float = 0.5  #: std (Hz) of the per-window shift of the frequency label
+    hidden: int = model_mod.DEFAULT_HIDDEN
+    lr: float = 1e-3
+    batch_size: int = 5
+    seed: int = 0
+    device: str = "cpu"  #: where it trains ("cpu" or "cuda"), resolved from the profile
+    plateau_stop: bool = True  #: stop where the loss levels off (else run every epoch)
+    patience: int = 3  #: epochs per block of the plateau rule
+    min_improvement: float = 0.1  #: a block less than this much lower than the last: level
+    final_epochs: int = 3  #: epochs at the lower rate once the loss has levelled off
+    final_lr_factor: float = 0.1  #: the lower rate as a fraction of ``lr``
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "num_layers", "hidden"):
+            check_positive_int(getattr(self, name), name)
+        for name in ("window", "windows_per_sequence"):
+            if getattr(self, name) is not None:
+                check_positive_int(getattr(self, name), name)
+        check_positive_int(self.batch_size, "batch_size")
+        check_seed(self.seed)
+        for name in ("anchored", "plateau_stop"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        for name in ("lr", "input_noise", "label_noise"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, numbers.Real)
+                or not math.isfinite(float(value))
+                or value < 0
+                or (name == "lr" and value == 0)
+            ):
+                allowed = "a positive finite number" if name == "lr" else "a number >= 0"
+                raise ConfigError(f"{name} must be {allowed}, got {value!r}")
+        if self.device not in ("cpu", "cuda"):
+            raise ConfigError(f"device must be 'cpu' or 'cuda', got {self.device!r}")
+        stop = self.stop  # checks patience, min_improvement, final_epochs, final_lr_factor
+        if stop is not None and stop.final_epochs >= self.epochs:
+            raise ConfigError(f"epochs={self.epochs} must exceed final_epochs={self.final_epochs}")
+
+    @property
+    def stop(self) -> PlateauStop | None:
+        """The plateau rule of this schedule (None: every epoch runs)."""
+        if not self.plateau_stop:
+            return None
+        return PlateauStop(
+            patience=self.patience,
+            min_improvement=self.min_improvement,
+            final_epochs=self.final_epochs,
+            final_lr_factor=self.final_lr_factor,
+        )
+
+
+def schedule_for(profile: str | Profile, label_noise: float | None = None) -> TrainingSchedule:
+    """The training schedule of a profile (see the deviations page for why ``full`` is short).
+
+    A profile with ``device="auto"`` (``paper``) trains on CUDA when torch sees a GPU.
+    ``label_noise`` replaces the schedule's label noise (the non-VFIL candidates of
+    :mod:`vfilc.runs.baseline`).
+    """
+    prof = check_profile(profile)
+    whole = prof.window_s is None
+    extra = {} if label_noise is None else {"label_noise": label_noise}
+    return TrainingSchedule(
+        **extra,
+        epochs=prof.epochs,
+        window=None if whole else int(round(prof.window_s * MODEL_HZ)),  # type: ignore[operator]
+        windows_per_sequence=None if whole else 2,
+        num_layers=prof.num_layers,
+        lr=prof.lr,
+        batch_size=prof.batch_size,
+        device=resolve_device(prof.device, f"the {prof.name} profile's device"),
+        plateau_stop=prof.plateau_stop,
+    )
+
+
+def fit(
+    ins: Sequence[np.ndarray],
+    outs: Sequence[np.ndarray],
+    schedule: TrainingSchedule,
+    *,
+    checkpoint_path: Path | None = None,
+    progress: bool = True,
+) -> TrainResult:
+    """Train one model on ``(ins, outs)`` with ``schedule``: the one place a schedule meets
+    :func:`vfilc.learning.train.train`.  Windows longer than the shortest sequence are shortened to
+    it; on the CPU torch runs on one thread, so the weights are bit-for-bit the same
+    wherever it runs."""
+    determinism.check()
+    window = schedule.window
+    if window is not None:
+        window = min(window, min(len(a) for a in ins) - 1)
+    threads = torch.get_num_threads()
+    if schedule.device == "cpu":
+        torch.set_num_threads(1)
+    try:
+        return train(
+            ins,
+            outs,
+            epochs=schedule.epochs,
+            lr=schedule.lr,
+            batch_size=schedule.batch_size,
+            window=window,
+            windows_per_sequence=schedule.windows_per_sequence,
+            anchored=schedule.anchored,
+            input_noise=schedule.input_noise,
+            label_noise=schedule.label_noise,
+            stop=schedule.stop,
+            seed=schedule.seed,
+            num_layers=schedule.num_layers,
+            hidden=schedule.hidden,
+            checkpoint_path=checkpoint_path,
+            progress=progress,
+            device=schedule.device,
+        )
+    finally:
+        torch.set_num_threads(threads)
+
+
+def load_demos(task: str, demos_dir: Path | None = None) -> list[tuple[pd.DataFrame, float, str]]:
+    """The successful demonstrations of a task: ``(table, commanded frequency, demo id)``."""
+    check_task(task)
+    root = (demos_dir or DATA_DIR / "demos") / task
+    index_path = root / "index.parquet"
+    if not index_path.exists():
+        raise FileNotFoundError(
+            f"{index_path} is missing; generate the demonstrations with "
+            f"`python -m vfilc.runs.demos --task {task}` (or `make reproduce`)"
+        )
+    index = pd.read_parquet(index_path)
+    out = []
+    for row in index.itertuples():
+        if not bool(row.success):
+            continue
+        path = root / f"{row.demo_id}.parquet"
+        try:
+            table = pd.read_parquet(path)
+        except Exception as exc:  # pyarrow raises several kinds
+            raise FileNotFoundError(
+                f"{path} is missing or corrupt ({exc}); regenerate with "
+                f"`python -m vfilc.runs.demos --task {task}`"
+            ) from exc
+        out.append((table, float(row.frequency_hz), str(row.demo_id)))
+    return out
+
+
+def _demos_fingerprint(demos: Sequence[tuple[pd.DataFrame, float, str]]) -> str:
+    h = hashlib.sha256()
+    for table, f, demo_id in demos:
+        h.update(f"{demo_id}:{f!r}:".encode())
+        h.update(np.ascontiguousarray(demo_matrix(table)).tobytes())
+    return h.hexdigest()[:16]
+
+
+def _store(task: str, method: str, schedule: TrainingSchedule, fingerprint: str) -> Store:
+    config = {"task": task, "method": method, "schedule": asdict(schedule), "demos": fingerprint}
+    return Store.for_config(
+        DATA_DIR / "models",
+        f"{task}_{method}",
+        config,
+        code=stage_code_key("models"),
+        regenerate=f"make reproduce (or delete data/models/{task}_{method})",
+    )
+
+
+def _model_store(
+    task: str,
+    method: str,
+    profile: str | Profile,
+    demos_dir: Path | None,
+    label_noise: float | None = None,
+):
+    spec = check_task(task)
+    method = check_method(method)
+    schedule = schedule_for(profile, label_noise)
+    demos = load_demos(spec.name, demos_dir)
+    return (
+        spec,
+        method,
+        schedule,
+        demos,
+        _store(spec.name, method, schedule, _demos_fingerprint(demos)),
+    )
+
+
+def _train_or_reuse(
+    task: str,
+    method: str,
+    profile: str | Profile,
+    demos_dir: Path | None = None,
+    progress: bool = True,
+    label_noise: float | None = None,
+) -> tuple[Path, bool]:
+    """``(weights, reused)``: the model of ``task`` for ``method``, trained unless cached."""
+    spec, method, schedule, demos, store = _model_store(
+        task, method, profile, demos_dir, label_noise
+    )
+    weights = store.path / "model.pt"
+    if weights.exists():
+        return weights, True
+    ins, outs = build_dataset([(d, f) for d, f, _ in demos], spec.name, method)
+    result = fit(
+        ins, outs, schedule, checkpoint_path=store.path / "checkpoint.pt", progress=progress
+    )
+    store.save_table(
+        "losses",
+        pd.DataFrame(
+            {
+                "epoch": np.arange(1, len(result.losses) + 1),
+                "loss": result.losses,
+                "lr": [schedule.lr * k for k in result.lr_scales],
+            }
+        ),
+    )
+    window = schedule.window
+    meta = {
+        "task": spec.name,
+        "method": method,
+        "f0": spec.f0,
+        "window": None if window is None else min(window, min(len(a) for a in ins) - 1),
+        "n_sequences": len(ins),
+        "epochs_run": len(result.losses),
+        **{f"schedule_{k}": v for k, v in asdict(schedule).items()},
+    }
+    save_model(weights, result.net, result.in_norm, result.out_norm, meta)
+    return weights, False
+
+
+def train_task_model(
+    task: str,
+    method: str,
+    profile: str | Profile = "full",
+    *,
+    demos_dir: Path | None = None,
+    progress: bool = True,
+    label_noise: float | None = None,
+) -> Path:
+    """Train (or reuse) the model of ``task`` for ``method``; returns its weights file.
+
+    ``label_noise`` (Hz) overrides the schedule's: the non-VFIL candidates of
+    :mod:`vfilc.runs.baseline` (use :func:`vfilc.runs.baseline.task_models` for the models the
+    experiments run, the chosen baseline among them)."""
+    return _train_or_reuse(task, method, profile, demos_dir, progress, label_noise)[0]
+
+
+def is_trained(
+    task: str,
+    method: str,
+    profile: str | Profile,
+    *,
+    demos_dir: Path | None = None,
+    label_noise: float | None = None,
+) -> bool:
+    """Whether the model of ``task`` for ``method`` and ``profile`` is in the cache."""
+    *_, store = _model_store(task, method, profile, demos_dir, label_noise)
+    return (store.path / "model.pt").exists()
+
+
+def training_jobs(
+    profile: str | Profile, tasks: Sequence[str] = ("wiping", "mixing", "shaking")
+) -> list[tuple[str, str, str, float]]:
+    """Every model a profile trains: ``(task, method, profile, label noise)``, the VFILC model
+    of each task and one non-VFIL model per label noise of ``profile.baseline_label_noise``."""
+    prof = check_profile(profile)
+    out = []
+    for t in tasks:
+        name = check_task(t).name
+        out.append((name, "vfilc", prof.name, schedule_for(prof).label_noise))
+        out += [(name, "non_vfil", prof.name, float(n)) for n in prof.baseline_label_noise]
+    return out
+
+
+def train_job(job: tuple[str, str, str, float]) -> list:
+    """``(task, method, profile, label noise)`` -> ``[weights path, reused]``; module level, for
+    worker pools."""
+    task, method, profile, noise = job
+    path, reused = _train_or_reuse(task, method, profile, progress=False, label_noise=noise)
+    return [str(path), reused]
+
+
+class TrainedModels(dict):
+    """``(task, method, label noise) -> weights path`` of :func:`train_all`; ``reused`` holds
+    the keys whose model came from the cache, ``trained`` the others, ``seconds`` the wall time
+    it took."""
+
+    def __init__(self, paths: dict, reused: set, seconds: float) -> None:
+        super().__init__(paths)
+        self.reused = frozenset(reused)
+        self.trained = frozenset(k for k in paths if k not in self.reused)
+        self.seconds = float(seconds)
+
+    def summary(self) -> str:
+        """``"all 6 models reused from cache"``, ``"2 models trained in 61 s, 4 reused ..."``."""
+        return describe_reuse(
+            len(self.trained), len(self.reused), "models", "trained", self.seconds
+        )
+
+
+def _count(n: int, what: str) -> str:
+    return f"{n} {what}" + ("" if n == 1 else "s")
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 2 * 3600:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 2 * 86400:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"
+
+
+def epoch_seconds(
+    ins: Sequence[np.ndarray], outs: Sequence[np.ndarray], schedule: TrainingSchedule
+) -> float:
+    """Estimated wall time of one epoch of ``schedule`` on ``(ins, outs)``, from timing one batch.
+
+    One batch of the schedule's size is trained twice (the first pass pays for start-up, on a
+    GPU for CUDA's), the second is timed, and the time is scaled by the epoch's batches.
+    """
+    import time
+
+    n = len(ins)
+    per_seq = 1 if schedule.window is None else (schedule.windows_per_sequence or 1)
+    batches = -(-(n * per_seq) // schedule.batch_size)
+    k = max(1, -(-schedule.batch_size // per_seq))  # sequences that fill one batch
+    pick = np.linspace(0, n - 1, min(k, n)).round().astype(int)
+    sub_in, sub_out = [ins[i] for i in pick], [outs[i] for i in pick]
+    one = dataclasses.replace(schedule, epochs=1, plateau_stop=False)
+    seconds = 0.0
+    for _ in range(2):
+        t0 = time.perf_counter()
+        fit(sub_in, sub_out, one, progress=False)
+        seconds = time.perf_counter() - t0
+    return seconds * batches
+
+
+def estimate_training(
+    profile: str | Profile, todo: Sequence[tuple[str, str]], workers: int = 1
+) -> str:
+    """What training the models ``todo`` (``(task, method, ...)`` tuples) will cost, in one
+    line (an epoch's cost does not depend on the label noise)."""
+    prof = check_profile(profile)
+    schedule = schedule_for(prof)
+    per_task: dict[str, float] = {}
+    for task, method, *_ in todo:
+        if task not in per_task:
+            demos = load_demos(task)
+            ins, outs = build_dataset([(d, f) for d, f, _ in demos], task, method)
+            per_task[task] = epoch_seconds(ins, outs, schedule)
+    total = sum(per_task[t] for t, *_ in todo) * schedule.epochs / max(1, min(workers, len(todo)))
+    epochs = ", ".join(f"{t} {s:.2g} s" for t, s in per_task.items())
+    return (
+        f"{prof.name} profile: {_count(len(todo), 'model')} of {schedule.epochs} epochs "
+        f"({_count(schedule.num_layers, 'LSTM layer')}, lr {schedule.lr:g}, "
+        f"batch {schedule.batch_size}) "
+        f"on {schedule.device}, {min(workers, len(todo))} at a time: about {_duration(total)} "
+        f"(one epoch, estimated from one timed batch: {epochs})"
+    )
+
+
+def train_all(
+    profile: str | Profile,
+    tasks: Sequence[str] = ("wiping", "mixing", "shaking"),
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    progress: bool = True,
+) -> TrainedModels:
+    """Train (or reuse) every model of every task, side by side: the VFIL model and the
+    non-VFIL candidates (:func:`training_jobs`).
+
+    The trainings are independent, so they run as one sweep on ``workers``
+    local processes (one BLAS thread each) or a Dask cluster at ``address``.
+    Before any model is trained, the cost of those not in the cache is estimated and
+    printed (:func:`estimate_training`).  ``progress`` shows a bar over the trainings.
+    """
+    import time
+
+    from vfilc.core.parallel import make_executor, run_sweep
+
+    prof = check_profile(profile)
+    jobs = training_jobs(prof, tasks)
+    t0 = time.perf_counter()
+    todo = [(t, m, n) for t, m, _, n in jobs if not is_trained(t, m, prof, label_noise=n)]
+    if todo:
+        print(estimate_training(prof, todo, workers), flush=True)
+    with make_executor(workers, address) as ex:
+        done = run_sweep(train_job, jobs, executor=ex, progress=progress)
+    paths = {(t, m, n): Path(p) for (t, m, _, n), (p, _) in zip(jobs, done, strict=True)}
+    reused = {(t, m, n) for (t, m, _, n), (_, r) in zip(jobs, done, strict=True) if r}
+    return TrainedModels(paths, reused, time.perf_counter() - t0)

@@ -1,0 +1,235 @@
+"""The quantities a run is judged by, from its attempts table: errors per iteration, paired
+reductions, VFILC against non-VFIL, success rates, failures by kind, spill.
+
+Each returns an :class:`Ours`: the number and what it rests on (which iterations, how many
+of the trials reached them, how many attempts), or *not applicable* with the reason.  The
+baseline's choice (:mod:`vfilc.runs.baseline`) and the comparison with the paper
+(:mod:`vfilc.book.paper`) both use them, so both judge a run by one definition.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "Ours",
+    "na",
+    "successes",
+    "sel",
+    "abs_error_by_iteration",
+    "last_iteration",
+    "n_trials",
+    "trial_errors",
+    "conditions",
+    "err_at",
+    "reduction",
+    "paired_reduction",
+    "against_baseline",
+    "rate",
+    "f_res_at",
+    "spill_per_trial",
+    "knockdown_spill",
+    "failures_before",
+    "failures",
+    "grasp_failures",
+    "TRIAL",
+]
+
+
+TRIAL = ["condition", "f_cmd", "gain_set", "trial"]
+
+
+@dataclass(frozen=True)
+class Ours:
+    """One of our numbers and what it rests on (NaN with the reason when not applicable)."""
+
+    value: float
+    basis: str
+
+
+def na(reason: str) -> Ours:
+    return Ours(math.nan, f"not applicable: {reason}")
+
+
+def successes(df: pd.DataFrame) -> pd.DataFrame:
+    return df[df["success"].astype(bool)]
+
+
+def sel(df: pd.DataFrame, method: str, f_cmd: float | None = None, gain: str | None = None):
+    out = df[df["method"] == method]
+    if f_cmd is not None:
+        out = out[np.isclose(out["f_cmd"], f_cmd)]
+    if gain is not None:
+        out = out[out["gain_set"] == gain]
+    return out
+
+
+def abs_error_by_iteration(df: pd.DataFrame) -> pd.Series:
+    """Mean over trials of ``|f_cmd - f_res|`` per iteration, successful attempts only."""
+    ok = successes(df)
+    return (ok["f_cmd"] - ok["f_res"]).abs().groupby(ok["iteration"]).mean()
+
+
+def last_iteration(df: pd.DataFrame) -> int:
+    """The protocol's last iteration: ``n_iterations`` where the table has it."""
+    if "n_iterations" in df and len(df):
+        return int(df["n_iterations"].max())
+    return int(df["iteration"].max()) if len(df) else 0
+
+
+def n_trials(df: pd.DataFrame) -> int:
+    return int(df.groupby(TRIAL).ngroups) if len(df) else 0
+
+
+def trial_errors(df: pd.DataFrame, iteration: int) -> pd.Series:
+    """|f_cmd - f_res| of each trial's successful attempt at ``iteration``."""
+    ok = successes(df)
+    ok = ok[ok["iteration"] == iteration]
+    return (ok["f_cmd"] - ok["f_res"]).abs().groupby([ok[c] for c in TRIAL]).mean()
+
+
+def conditions(df: pd.DataFrame) -> str:
+    conds = sorted(df["condition"].unique())
+    return " and ".join(conds)
+
+
+def err_at(df: pd.DataFrame, which: str) -> Ours:
+    if df.empty:
+        return na("no such trials")
+    n, last = n_trials(df), last_iteration(df)
+    if which in ("first", "last"):
+        it = 1 if which == "first" else last
+        e = trial_errors(df, it)
+        if e.empty:
+            return na(f"no trial succeeded at iteration {it}")
+        return Ours(float(e.mean()), f"iteration {it}, {len(e)} of {n} trials ({conditions(df)})")
+    if which == "max":
+        e = abs_error_by_iteration(df)
+        return Ours(
+            float(e.max()),
+            f"largest of the per-iteration means, iterations 1-{int(e.index.max())}, "
+            f"{n} trials ({conditions(df)})",
+        )
+    if which == "after":  # iterations with feedback (2 onwards), pooled
+        ok = successes(df)
+        ok = ok[ok["iteration"] >= 2]
+        if ok.empty:
+            return na("no successful iteration after the first")
+        return Ours(
+            float((ok["f_cmd"] - ok["f_res"]).abs().mean()),
+            f"iterations 2-{int(ok['iteration'].max())} pooled, {n_trials(ok)} of {n} trials",
+        )
+    raise ValueError(which)
+
+
+def reduction(a: float, b: float) -> float:
+    """Percent reduction from ``a`` to ``b``."""
+    return 100.0 * (1.0 - b / a) if a and math.isfinite(a) and math.isfinite(b) else math.nan
+
+
+def paired_reduction(df: pd.DataFrame) -> Ours:
+    """From iteration 1 to the last, over the trials that reached the last."""
+    if df.empty:
+        return na("no such trials")
+    n, last = n_trials(df), last_iteration(df)
+    e1, eN = trial_errors(df, 1), trial_errors(df, last)
+    both = e1.index.intersection(eN.index)
+    if len(both) == 0:
+        return na(f"no trial succeeded at both iteration 1 and iteration {last}")
+    value = reduction(float(e1[both].mean()), float(eN[both].mean()))
+    return Ours(value, f"iteration 1 to {last}, paired over the {len(both)} of {n} trials "
+                       f"that reached it ({conditions(df)})")  # fmt: skip
+
+
+def against_baseline(vf: pd.DataFrame, nv: pd.DataFrame) -> Ours:
+    """VFILC's mean error at the protocol's last iteration against non-VFIL's, as a reduction
+    (%): ``vf`` VFILC's attempts, ``nv`` non-VFIL's, at one command."""
+    if vf.empty or nv.empty:
+        return na("no such trials")
+    last = last_iteration(vf)
+    eN, eb = trial_errors(vf, last), trial_errors(nv, 1)
+    if eN.empty and eb.empty:
+        return na(f"no VFILC trial at iteration {last} and no successful non-VFIL attempt")
+    if eN.empty:
+        return na(f"no VFILC trial at iteration {last}")
+    if eb.empty:
+        return na(f"none of the {len(nv)} non-VFIL attempts succeeded")
+    return Ours(
+        reduction(float(eb.mean()), float(eN.mean())),
+        f"VFILC iteration {last} ({len(eN)} of {n_trials(vf)} trials) against non-VFIL "
+        f"({len(eb)} of {n_trials(nv)} trials)",
+    )
+
+
+def rate(df: pd.DataFrame) -> Ours:
+    if df.empty:
+        return na("no such attempts")
+    ok = int(df["success"].astype(bool).sum())
+    return Ours(100.0 * ok / len(df), f"{ok} of {len(df)} attempts succeeded")
+
+
+def f_res_at(df: pd.DataFrame, which: str) -> Ours:
+    if df.empty:
+        return na("no such trials")
+    it = 1 if which == "first" else last_iteration(df)
+    ok = successes(df)
+    ok = ok[ok["iteration"] == it]
+    if ok.empty:
+        return na(f"no trial succeeded at iteration {it}")
+    return Ours(
+        float(ok["f_res"].mean()),
+        f"iteration {it}, {n_trials(ok)} of {n_trials(df)} trials ({conditions(df)})",
+    )
+
+
+def spill_per_trial(df: pd.DataFrame, successes_only: bool) -> Ours:
+    d = successes(df) if successes_only else df
+    if d.empty or "spillage_g" not in d:
+        return na("no attempts with a spillage measure")
+    per = d.groupby(["condition", "f_cmd", "trial"])["spillage_g"].sum()
+    what = "successful iterations" if successes_only else "all attempts"
+    return Ours(float(per.max()), f"largest sum over a trial's {what}, {len(per)} trials")
+
+
+def knockdown_spill(df: pd.DataFrame) -> Ours:
+    knocked = df[df["failure"].astype(str).str.startswith("mortar_knocked_over")]
+    if knocked.empty:
+        return na("no mortar was knocked down in our runs")
+    v = spill_per_trial(df, successes_only=False)
+    return Ours(v.value, v.basis + f"; {len(knocked)} knock-down(s)")
+
+
+def failures_before(df: pd.DataFrame, paper_successes: int, kind: str | None = None) -> Ours:
+    """Failed attempts (of ``kind``) over our successes, when those are the paper's count."""
+    successes = int(df["success"].astype(bool).sum())
+    if successes != paper_successes:
+        return na(f"we ran {successes} successful iterations here, not the paper's "
+                   f"{paper_successes}")  # fmt: skip
+    bad = df[~df["success"].astype(bool)]
+    if kind is not None:
+        bad = bad[bad["failure"].astype(str).str.startswith(kind)]
+    return Ours(float(len(bad)), f"before our {successes} successful iterations")
+
+
+def failures(df: pd.DataFrame, kind: str | None = None) -> Ours:
+    bad = df[~df["success"].astype(bool)]
+    if kind is not None:
+        bad = bad[bad["failure"].astype(str).str.startswith(kind)]
+    return Ours(float(len(bad)), f"of {len(df)} attempts, {int(df['success'].sum())} successful")
+
+
+def grasp_failures(df: pd.DataFrame) -> Ours:
+    """The paper's "did not grasp the test tube": ``grasp_failure`` only; a tube that was held
+    and then slipped out (``grasp_lost``) is counted beside it, not in it."""
+    bad = df[~df["success"].astype(bool)]
+    n = int((bad["failure"] == "grasp_failure").sum())
+    lost = int((bad["failure"] == "grasp_lost").sum())
+    return Ours(
+        float(n),
+        f"grasp_failure of {len(df)} attempts, {int(df['success'].sum())} successful; besides, "
+        f"{lost} tubes lost after the grasp (grasp_lost)",
+    )

@@ -1,0 +1,273 @@
+"""The paper's protocol as trials: which trials a profile runs, and running them once.
+
+:func:`protocol_specs` lists every trial of a task's protocol (methods, conditions,
+commands, gain sets, trials), :func:`ablation_specs` the same VFILC trials on three plants,
+and :func:`run_trials` runs a list of trials on a worker pool or a Dask cluster, storing
+each finished trial at once under a key of its configuration, its model files and the
+code that decides an attempt (:func:`vfilc.core.cache.stage_code_key`), so an interrupted
+sweep loses nothing and a changed one is never reused.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vfilc.core.config import (
+    DATA_DIR,
+    METHODS,
+    ConfigError,
+    Profile,
+    check_plant,
+    check_profile,
+    check_seed,
+    check_task,
+)
+from vfilc.runs.experiment import TrialSpec, atomic_parquet, run_trial
+
+__all__ = [
+    "protocol_specs",
+    "run_protocol",
+    "ABLATION_PLANTS",
+    "ablation_specs",
+    "run_ablation",
+    "run_trials",
+    "file_digest",
+]
+
+
+def protocol_specs(
+    task: str,
+    profile: str | Profile,
+    model_paths: dict[str, str],
+    *,
+    seed: int = 0,
+    trajectory_dir: str | None = None,
+) -> list[TrialSpec]:
+    """Every trial of the paper's protocol for ``task`` (counts from the profile).
+
+    VFILC: each command frequency x condition x gain set x trial, ``n_iterations``
+    each; non-VFIL: each command x condition x trial, one iteration.  Trial
+    seeds differ by trial only, so the same trial number meets the same
+    initial-state noise under every gain set and method.
+    """
+    spec = check_task(task)
+    prof = check_profile(profile)
+    seed = check_seed(seed)
+    for method in METHODS:
+        if method not in model_paths:
+            raise ConfigError(f"model_paths lacks the {method!r} model of {task}")
+    out = []
+    f_video, cond_video = max(spec.trial_freqs), spec.conditions[0]
+    for f_cmd in spec.trial_freqs:
+        for condition in spec.conditions:
+            for trial in range(prof.n_trials):
+                # the attempts shown in the chapter's videos
+                record = (f_cmd, condition, trial) == (f_video, cond_video, 0)
+                tseed = trial_seed(seed, f_cmd, spec.conditions.index(condition), trial)
+                for gain_set in spec.gain_sets:
+                    out.append(
+                        TrialSpec(
+                            spec.name,
+                            "vfilc",
+                            condition,
+                            f_cmd,
+                            gain_set,
+                            trial,
+                            prof.n_iterations,
+                            prof.max_retries,
+                            model_paths["vfilc"],
+                            tseed,
+                            trajectory_dir,
+                            record_states=record and gain_set == "basic",
+                        )
+                    )
+                out.append(
+                    TrialSpec(
+                        spec.name,
+                        "non_vfil",
+                        condition,
+                        f_cmd,
+                        "basic",
+                        trial,
+                        1,
+                        prof.max_retries,
+                        model_paths["non_vfil"],
+                        tseed,
+                        trajectory_dir,
+                        record_states=record,
+                    )
+                )
+    return out
+
+
+def run_protocol(
+    task: str,
+    profile: str | Profile,
+    model_paths: dict[str, str],
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    seed: int = 0,
+    out_dir: Path | None = None,
+    progress: bool = True,
+) -> Any:
+    """Run (or resume) the whole protocol of ``task``; returns the tidy results table.
+
+    Trials go through :func:`vfilc.core.parallel.run_sweep` on local worker
+    processes or a Dask cluster (``address``); each finished trial is stored at
+    once, keyed by its spec, the model files and the code, so an interrupted
+    run resumes without losing a trial.  The table is written to
+    ``data/results/<task>.parquet`` and ``.csv``.
+    """
+    import pandas as pd
+
+    spec = check_task(task)
+    prof = check_profile(profile)
+    for method in METHODS:
+        if method not in model_paths:
+            raise ConfigError(f"model_paths lacks the {method!r} model of {task}")
+    root = out_dir if out_dir is not None else DATA_DIR / "results"
+    traj_dir = root / "trajectories" / spec.name
+    specs = protocol_specs(spec.name, prof, model_paths, seed=seed, trajectory_dir=str(traj_dir))
+    config = {"task": spec.name, "profile": prof, "seed": seed}
+    tables = run_trials(
+        specs, root / "trials", spec.name, config, workers=workers, address=address,
+        progress=progress,
+    )  # fmt: skip
+    table = pd.concat(tables, ignore_index=True)
+    table.attrs.update(trials_run=tables.ran, trials_reused=tables.reused)  # cache hits say so
+    atomic_parquet(table, root / f"{spec.name}.parquet")
+    from vfilc.core.cache import atomic_write
+
+    atomic_write(root / f"{spec.name}.csv", lambda fh: fh.write(table.to_csv(index=False).encode()))
+    return table
+
+
+#: The plants of the ablation, from none of the speed-resisting effects to all of them.
+ABLATION_PLANTS: tuple[str, ...] = ("ideal", "servo", "full")
+
+
+def trial_seed(seed: int, f_cmd: float, condition_index: int, trial: int) -> int:
+    return int(
+        np.random.SeedSequence(
+            [seed, int(round(f_cmd * 1000)), condition_index, trial]
+        ).generate_state(1)[0]
+    )
+
+
+def ablation_specs(
+    task: str,
+    profile: str | Profile,
+    model_path: str,
+    *,
+    plants: Sequence[str] = ABLATION_PLANTS,
+    seed: int = 0,
+) -> list[TrialSpec]:
+    """Plain VFIL (VFILC's first iteration) with the trained VFILC model at every trial
+    command and condition of ``task``, ``n_trials`` each, on every plant of ``plants``
+    (``config.PLANTS``): the same model and the same trial seeds as the protocol, so the
+    plants differ in nothing else."""
+    spec = check_task(task)
+    prof = check_profile(profile)
+    plants = [check_plant(p).name for p in plants]
+    out = []
+    for plant in plants:
+        for f_cmd in spec.trial_freqs:
+            for ci, condition in enumerate(spec.conditions):
+                for trial in range(prof.n_trials):
+                    out.append(
+                        TrialSpec(
+                            spec.name,
+                            "vfilc",
+                            condition,
+                            f_cmd,
+                            "basic",
+                            trial,
+                            1,
+                            prof.max_retries,
+                            model_path,
+                            trial_seed(seed, f_cmd, ci, trial),
+                            plant=plant,
+                        )  # fmt: skip
+                    )
+    return out
+
+
+def run_ablation(
+    task: str,
+    profile: str | Profile,
+    model_path: str,
+    *,
+    plants: Sequence[str] = ABLATION_PLANTS,
+    workers: int = 1,
+    address: str | None = None,
+    seed: int = 0,
+    out_dir: Path | None = None,
+    progress: bool = True,
+) -> Any:
+    """Run (or resume) :func:`ablation_specs`; returns the attempts' table (with ``plant``),
+    also written to ``data/results/ablation_<task>.csv``."""
+    import pandas as pd
+
+    spec = check_task(task)
+    prof = check_profile(profile)
+    root = out_dir if out_dir is not None else DATA_DIR / "results"
+    specs = ablation_specs(spec.name, prof, model_path, plants=plants, seed=seed)
+    config = {"task": spec.name, "profile": prof, "seed": seed, "what": "ablation"}
+    tables = run_trials(
+        specs, root / "trials", f"ablation_{spec.name}", config, workers=workers,
+        address=address, progress=progress,
+    )  # fmt: skip
+    table = pd.concat(tables, ignore_index=True)
+    table.attrs.update(trials_run=tables.ran, trials_reused=tables.reused)
+    from vfilc.core.cache import atomic_write
+
+    atomic_write(
+        root / f"ablation_{spec.name}.csv", lambda fh: fh.write(table.to_csv(index=False).encode())
+    )
+    return table
+
+
+def run_trials(
+    specs: Sequence[TrialSpec],
+    folder: Path,
+    name: str,
+    config: dict[str, Any],
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    progress: bool = True,
+) -> Any:
+    """Run (or resume) ``specs`` with :func:`run_trial` on ``workers`` local processes or a
+    Dask cluster; each finished trial is stored at once in ``folder/name/<key>/``, keyed by
+    ``config``, the model files the specs use and the code and assets that decide an attempt,
+    so an interrupted sweep loses no finished trial and a changed one is never reused.
+    Returns the trials' tables in spec order (with ``.ran`` and ``.reused`` counts)."""
+    from vfilc.core.cache import Store, stage_code_key
+    from vfilc.core.parallel import make_executor, run_sweep
+
+    paths = sorted({s.model_path for s in specs})
+    models = {p: file_digest(Path(p)) for p in paths}
+    store = Store.for_config(
+        folder,
+        name,
+        {**config, "models": sorted(models.values())},
+        # everything that decides an attempt: the plant, the controller, the model's step (its
+        # arithmetic, not only its weights), the ILC, the frequency measure, the scenes, assets
+        code=stage_code_key("trials"),
+        regenerate=f"make reproduce (or delete {folder / name})",
+    )
+    with make_executor(workers, address) as ex:
+        return run_sweep(run_trial, list(specs), executor=ex, store=store, progress=progress)
+
+
+def file_digest(path: Path) -> str:
+    import hashlib
+
+    if not path.is_file():
+        raise ConfigError(f"model file {path} does not exist; train it with `make reproduce`")
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
