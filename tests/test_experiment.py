@@ -250,9 +250,19 @@ def test_trial_table_follows_equation_1_with_failed_attempts_skipped(tmp_path):
     from vfilc.runs.experiment import TrialSpec, ilc_violations, run_trial
 
     spec = TrialSpec(
-        "wiping", "vfilc", "h10cm", 1.2, "basic", 0, 3, 2, "unused", 7,
-        trajectory_dir=str(tmp_path), record_states=True,
-    )  # fmt: skip
+        task="wiping",
+        method="vfilc",
+        condition="h10cm",
+        f_cmd=1.2,
+        gain_set="basic",
+        trial=0,
+        n_iterations=3,
+        max_retries=2,
+        model_path="unused",
+        seed=7,
+        trajectory_dir=str(tmp_path),
+        record_states=True,
+    )
     env = FlakyEnv(fail_on={2})
     table = run_trial(spec, env=env, predictor=Replay(0.6, amp=0.1))
     assert list(zip(table.iteration, table.attempt, table.success, strict=True)) == [
@@ -294,7 +304,18 @@ def test_trial_table_follows_equation_1_with_failed_attempts_skipped(tmp_path):
 def test_non_vfil_trial_is_one_iteration_at_the_command(tmp_path):
     from vfilc.runs.experiment import TrialSpec, run_trial
 
-    spec = TrialSpec("wiping", "non_vfil", "h15cm", 1.4, "basic", 1, 10, 2, "unused", 3)
+    spec = TrialSpec(
+        task="wiping",
+        method="non_vfil",
+        condition="h15cm",
+        f_cmd=1.4,
+        gain_set="basic",
+        trial=1,
+        n_iterations=10,
+        max_retries=2,
+        model_path="unused",
+        seed=3,
+    )
     table = run_trial(spec, env=ArmOnlyEnv(), predictor=Replay(0.6, amp=0.1))
     assert len(table) == 1 and table.iteration.iloc[0] == 1
     assert table.f_ref.iloc[0] == 1.4 and np.isnan(table.kp.iloc[0])
@@ -305,16 +326,72 @@ def test_trial_spec_refuses_bad_input():
     from vfilc.runs.experiment import TrialSpec
 
     with pytest.raises(ConfigError, match="condition"):
-        TrialSpec("wiping", "vfilc", "salt", 1.0, "basic", 0, 3, 2, "m", 0)
+        TrialSpec(
+            task="wiping",
+            method="vfilc",
+            condition="salt",
+            f_cmd=1.0,
+            gain_set="basic",
+            trial=0,
+            n_iterations=3,
+            max_retries=2,
+            model_path="m",
+            seed=0,
+        )
     with pytest.raises(ConfigError, match="task"):
-        TrialSpec("cooking", "vfilc", "salt", 1.0, "basic", 0, 3, 2, "m", 0)
+        TrialSpec(
+            task="cooking",
+            method="vfilc",
+            condition="salt",
+            f_cmd=1.0,
+            gain_set="basic",
+            trial=0,
+            n_iterations=3,
+            max_retries=2,
+            model_path="m",
+            seed=0,
+        )
     with pytest.raises(ConfigError, match="gain"):
-        TrialSpec("wiping", "vfilc", "h10cm", 1.0, "huge", 0, 3, 2, "m", 0)
+        TrialSpec(
+            task="wiping",
+            method="vfilc",
+            condition="h10cm",
+            f_cmd=1.0,
+            gain_set="huge",
+            trial=0,
+            n_iterations=3,
+            max_retries=2,
+            model_path="m",
+            seed=0,
+        )
     with pytest.raises(ConfigError, match="f_cmd"):
-        TrialSpec("wiping", "vfilc", "h10cm", -1.0, "basic", 0, 3, 2, "m", 0)
+        TrialSpec(
+            task="wiping",
+            method="vfilc",
+            condition="h10cm",
+            f_cmd=-1.0,
+            gain_set="basic",
+            trial=0,
+            n_iterations=3,
+            max_retries=2,
+            model_path="m",
+            seed=0,
+        )
     for bad in (0.0, -3.0, float("nan"), "15"):
         with pytest.raises(ConfigError, match="episode_s"):
-            TrialSpec("wiping", "vfilc", "h10cm", 1.0, "basic", 0, 3, 2, "m", 0, episode_s=bad)
+            TrialSpec(
+                task="wiping",
+                method="vfilc",
+                condition="h10cm",
+                f_cmd=1.0,
+                gain_set="basic",
+                trial=0,
+                n_iterations=3,
+                max_retries=2,
+                model_path="m",
+                seed=0,
+                episode_s=bad,
+            )
 
 
 def test_protocol_follows_the_paper_counts():
@@ -403,7 +480,18 @@ def test_an_unstable_iteration_is_a_failure_and_the_trial_goes_on():
         first["done"] = True
 
     env.reset = reset
-    spec = TrialSpec("wiping", "vfilc", "h10cm", 0.6, "basic", 0, 2, 2, "unused", 1)
+    spec = TrialSpec(
+        task="wiping",
+        method="vfilc",
+        condition="h10cm",
+        f_cmd=0.6,
+        gain_set="basic",
+        trial=0,
+        n_iterations=2,
+        max_retries=2,
+        model_path="unused",
+        seed=1,
+    )
     table = run_trial(spec, env=env, predictor=model)
     assert table.failure.iloc[0].startswith("unstable")
     assert table.success.tolist() == [False, True, True]

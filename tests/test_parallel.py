@@ -308,16 +308,16 @@ def test_real_trials_agree_on_every_executor(tmp_path, tiny_model):
         out_dir = tmp_path / kind
         return [
             TrialSpec(
-                "mixing",
-                method,
-                "salt",
-                f,
-                "basic",
-                trial,
-                2,
-                1,
-                tiny_model,
-                11 + trial,
+                task="mixing",
+                method=method,
+                condition="salt",
+                f_cmd=f,
+                gain_set="basic",
+                trial=trial,
+                n_iterations=2,
+                max_retries=1,
+                model_path=tiny_model,
+                seed=11 + trial,
                 trajectory_dir=str(out_dir),
                 episode_s=0.6,
             )

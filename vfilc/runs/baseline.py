@@ -86,9 +86,19 @@ def selection_specs(
                 ci = spec.conditions.index(condition)
                 for trial in range(prof.baseline_trials):
                     rows.append(
-                        TrialSpec(spec.name, "non_vfil", condition, f, "basic", trial, 1,
-                                  prof.max_retries, path, _selection_seed(seed, f, ci, trial))
-                    )  # fmt: skip
+                        TrialSpec(
+                            task=spec.name,
+                            method="non_vfil",
+                            condition=condition,
+                            f_cmd=f,
+                            gain_set="basic",
+                            trial=trial,
+                            n_iterations=1,
+                            max_retries=prof.max_retries,
+                            model_path=path,
+                            seed=_selection_seed(seed, f, ci, trial),
+                        )
+                    )
         out[float(noise)] = rows
     return out
 

@@ -94,11 +94,34 @@ def extrapolation_specs(
     for f_cmd in extrapolation_commands(spec.name, prof.name):
         for trial in range(b["curve_trials"]):
             ts = trial_seed(seed + 7, f_cmd, 0, trial)  # apart from the protocol's seeds
-            out.append(TrialSpec(spec.name, "vfilc", cond, f_cmd, "basic", trial,
-                                 b["curve_iterations"], prof.max_retries, model_paths["vfilc"],
-                                 ts))  # fmt: skip
-            out.append(TrialSpec(spec.name, "non_vfil", cond, f_cmd, "basic", trial, 1,
-                                 prof.max_retries, model_paths["non_vfil"], ts))  # fmt: skip
+            out.append(
+                TrialSpec(
+                    task=spec.name,
+                    method="vfilc",
+                    condition=cond,
+                    f_cmd=f_cmd,
+                    gain_set="basic",
+                    trial=trial,
+                    n_iterations=b["curve_iterations"],
+                    max_retries=prof.max_retries,
+                    model_path=model_paths["vfilc"],
+                    seed=ts,
+                )
+            )
+            out.append(
+                TrialSpec(
+                    task=spec.name,
+                    method="non_vfil",
+                    condition=cond,
+                    f_cmd=f_cmd,
+                    gain_set="basic",
+                    trial=trial,
+                    n_iterations=1,
+                    max_retries=prof.max_retries,
+                    model_path=model_paths["non_vfil"],
+                    seed=ts,
+                )
+            )
     return out
 
 
@@ -297,16 +320,16 @@ def d_filter_specs(
         raise ConfigError("d_filter_specs needs a filter pole, got None")
     return [
         TrialSpec(
-            "wiping",
-            "vfilc",
-            cond,
-            f_cmd,
-            "large_kd",
-            trial,
-            prof.n_iterations,
-            prof.max_retries,
-            model_path,
-            trial_seed(seed, f_cmd, ci, trial),
+            task="wiping",
+            method="vfilc",
+            condition=cond,
+            f_cmd=f_cmd,
+            gain_set="large_kd",
+            trial=trial,
+            n_iterations=prof.n_iterations,
+            max_retries=prof.max_retries,
+            model_path=model_path,
+            seed=trial_seed(seed, f_cmd, ci, trial),
             d_filter=pole,
         )  # fmt: skip
         for f_cmd in spec.trial_freqs

@@ -336,9 +336,10 @@ def run_iteration(
     return Iteration(f_res, failure, traj, leader.step_times, metrics, hits, ep.states)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class TrialSpec:
-    """Everything one trial needs; picklable, so trials can run in worker processes."""
+    """Everything one trial needs; picklable, so trials can run in worker processes.  Built by
+    name only: ten fields in a row are too easy to put out of order."""
 
     task: str
     method: str

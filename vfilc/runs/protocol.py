@@ -71,33 +71,33 @@ def protocol_specs(
                 for gain_set in spec.gain_sets:
                     out.append(
                         TrialSpec(
-                            spec.name,
-                            "vfilc",
-                            condition,
-                            f_cmd,
-                            gain_set,
-                            trial,
-                            prof.n_iterations,
-                            prof.max_retries,
-                            model_paths["vfilc"],
-                            tseed,
-                            trajectory_dir,
+                            task=spec.name,
+                            method="vfilc",
+                            condition=condition,
+                            f_cmd=f_cmd,
+                            gain_set=gain_set,
+                            trial=trial,
+                            n_iterations=prof.n_iterations,
+                            max_retries=prof.max_retries,
+                            model_path=model_paths["vfilc"],
+                            seed=tseed,
+                            trajectory_dir=trajectory_dir,
                             record_states=record and gain_set == "basic",
                         )
                     )
                 out.append(
                     TrialSpec(
-                        spec.name,
-                        "non_vfil",
-                        condition,
-                        f_cmd,
-                        "basic",
-                        trial,
-                        1,
-                        prof.max_retries,
-                        model_paths["non_vfil"],
-                        tseed,
-                        trajectory_dir,
+                        task=spec.name,
+                        method="non_vfil",
+                        condition=condition,
+                        f_cmd=f_cmd,
+                        gain_set="basic",
+                        trial=trial,
+                        n_iterations=1,
+                        max_retries=prof.max_retries,
+                        model_path=model_paths["non_vfil"],
+                        seed=tseed,
+                        trajectory_dir=trajectory_dir,
                         record_states=record,
                     )
                 )
@@ -181,16 +181,16 @@ def ablation_specs(
                 for trial in range(prof.n_trials):
                     out.append(
                         TrialSpec(
-                            spec.name,
-                            "vfilc",
-                            condition,
-                            f_cmd,
-                            "basic",
-                            trial,
-                            1,
-                            prof.max_retries,
-                            model_path,
-                            trial_seed(seed, f_cmd, ci, trial),
+                            task=spec.name,
+                            method="vfilc",
+                            condition=condition,
+                            f_cmd=f_cmd,
+                            gain_set="basic",
+                            trial=trial,
+                            n_iterations=1,
+                            max_retries=prof.max_retries,
+                            model_path=model_path,
+                            seed=trial_seed(seed, f_cmd, ci, trial),
                             plant=plant,
                         )  # fmt: skip
                     )
