@@ -30,7 +30,7 @@ import pandas as pd
 from vfilc.core.config import DATA_DIR, ConfigError, Profile, check_profile, check_seed, check_task
 from vfilc.learning.training import schedule_for, train_task_model
 from vfilc.runs.experiment import TrialSpec
-from vfilc.runs.protocol import protocol_specs, run_trials
+from vfilc.runs.protocol import protocol_specs, run_stage
 
 __all__ = [
     "BaselineChoice",
@@ -85,20 +85,10 @@ def selection_specs(
             for condition in spec.demo_conditions:
                 ci = spec.conditions.index(condition)
                 for trial in range(prof.baseline_trials):
-                    rows.append(
-                        TrialSpec(
-                            task=spec.name,
-                            method="non_vfil",
-                            condition=condition,
-                            f_cmd=f,
-                            gain_set="basic",
-                            trial=trial,
-                            n_iterations=1,
-                            max_retries=prof.max_retries,
-                            model_path=path,
-                            seed=_selection_seed(seed, f, ci, trial),
-                        )
-                    )
+                    tseed = _selection_seed(seed, f, ci, trial)
+                    rows.append(TrialSpec.non_vfil(task=spec.name, condition=condition, f_cmd=f,
+                                                   trial=trial, max_retries=prof.max_retries,
+                                                   model_path=path, seed=tseed))  # fmt: skip
         out[float(noise)] = rows
     return out
 
@@ -160,7 +150,7 @@ def select_baseline(
 ) -> BaselineChoice:
     """Train (or reuse) the candidates, run (or resume) their selection trials, choose.
 
-    The trials are stored like the protocol's (:func:`vfilc.runs.protocol.run_trials`), one
+    The trials are stored like the protocol's (:func:`vfilc.runs.protocol.run_stage`), one
     store per candidate keyed by its model; the scores are written to
     ``data/results/baseline_<task>.csv``."""
     spec = check_task(task)
@@ -171,9 +161,8 @@ def select_baseline(
     tables = []
     for noise, s in specs.items():
         config = {"task": spec.name, "profile": prof, "seed": seed, "what": "baseline"}
-        got = run_trials(s, root / "trials", f"baseline_{spec.name}_noise{noise:g}", config,
-                         workers=workers, address=address, progress=progress)  # fmt: skip
-        t = pd.concat(got, ignore_index=True)
+        t = run_stage(s, root / "trials", f"baseline_{spec.name}_noise{noise:g}", config,
+                      workers=workers, address=address, progress=progress)  # fmt: skip
         t.insert(0, "label_noise", noise)
         tables.append(t)
     table = pd.concat(tables, ignore_index=True)
@@ -241,9 +230,8 @@ def run_same_training_baseline(
     ]
     specs = [TrialSpec(**{**s.__dict__, "record_states": False}) for s in specs]
     config = {"task": spec.name, "profile": prof, "seed": seed, "what": "baseline_same"}
-    got = run_trials(specs, root / "trials", f"baseline_same_{spec.name}", config,
+    return run_stage(specs, root / "trials", f"baseline_same_{spec.name}", config,
                      workers=workers, address=address, progress=progress)  # fmt: skip
-    return pd.concat(got, ignore_index=True)
 
 
 def baseline_effect(

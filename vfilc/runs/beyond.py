@@ -1,5 +1,5 @@
 """The chapter "Beyond the paper" on the robot: its trials, stored and resumable like the
-protocol's (:func:`vfilc.runs.protocol.run_trials`).
+protocol's (:func:`vfilc.runs.protocol.run_stage`).
 
 1. **The extrapolation curve** (:func:`run_extrapolation`): non-VFIL and VFILC (basic gains)
    trials over a grid of commands (``config.EXTRAPOLATION_GRIDS``) on the trained condition;
@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -45,7 +44,7 @@ from vfilc.core.config import (
 )
 from vfilc.ilc.extrapolation import estimate_slope, extrapolation_commands
 from vfilc.runs.experiment import TrialSpec
-from vfilc.runs.protocol import run_trials, trial_seed
+from vfilc.runs.protocol import run_stage, trial_seed
 
 __all__ = [
     "extrapolation_specs",
@@ -69,12 +68,6 @@ def _out(out_dir: Path | None) -> Path:
     return (out_dir if out_dir is not None else DATA_DIR / "results") / "beyond"
 
 
-def _concat(tables: Any) -> pd.DataFrame:
-    table = pd.concat(tables, ignore_index=True)
-    table.attrs.update(trials_run=tables.ran, trials_reused=tables.reused)
-    return table
-
-
 # --- 1. the extrapolation curve ------------------------------------------------------------
 
 
@@ -94,34 +87,12 @@ def extrapolation_specs(
     for f_cmd in extrapolation_commands(spec.name, prof.name):
         for trial in range(b["curve_trials"]):
             ts = trial_seed(seed + 7, f_cmd, 0, trial)  # apart from the protocol's seeds
-            out.append(
-                TrialSpec(
-                    task=spec.name,
-                    method="vfilc",
-                    condition=cond,
-                    f_cmd=f_cmd,
-                    gain_set="basic",
-                    trial=trial,
-                    n_iterations=b["curve_iterations"],
-                    max_retries=prof.max_retries,
-                    model_path=model_paths["vfilc"],
-                    seed=ts,
-                )
-            )
-            out.append(
-                TrialSpec(
-                    task=spec.name,
-                    method="non_vfil",
-                    condition=cond,
-                    f_cmd=f_cmd,
-                    gain_set="basic",
-                    trial=trial,
-                    n_iterations=1,
-                    max_retries=prof.max_retries,
-                    model_path=model_paths["non_vfil"],
-                    seed=ts,
-                )
-            )
+            common = dict(task=spec.name, condition=cond, f_cmd=f_cmd, trial=trial,
+                          max_retries=prof.max_retries, seed=ts)  # fmt: skip
+            out.append(TrialSpec(**common, method="vfilc", gain_set="basic",
+                                 n_iterations=b["curve_iterations"],
+                                 model_path=model_paths["vfilc"]))  # fmt: skip
+            out.append(TrialSpec.non_vfil(**common, model_path=model_paths["non_vfil"]))
     return out
 
 
@@ -145,11 +116,9 @@ def run_extrapolation(
     root = _out(out_dir)
     config = {"task": spec.name, "profile": prof, "seed": seed, "what": "extrapolation",
               "beyond": _beyond(prof)}  # fmt: skip
-    table = _concat(run_trials(specs, root / "trials", f"extrapolation_{spec.name}", config,
-                               workers=workers, address=address, progress=progress))  # fmt: skip
-    root.mkdir(parents=True, exist_ok=True)
-    table.to_csv(root / f"extrapolation_{spec.name}.csv", index=False)
-    return table
+    return run_stage(specs, root / "trials", f"extrapolation_{spec.name}", config,
+                     csv=root / f"extrapolation_{spec.name}.csv", workers=workers,
+                     address=address, progress=progress)  # fmt: skip
 
 
 # --- 2. per-cycle ILC ------------------------------------------------------------------------
@@ -233,8 +202,6 @@ def run_per_cycle(
 ) -> pd.DataFrame:
     """Per-cycle trials at the task's extrapolated command on every condition, with the
     seeds of the protocol's trials there (``BEYOND[...]["cycle_trials"]`` of them)."""
-    from vfilc.core.parallel import make_executor, run_sweep
-
     spec = check_task(task)
     prof = check_profile(profile)
     b = _beyond(prof)
@@ -253,29 +220,12 @@ def run_per_cycle(
         for ci, cond in enumerate(spec.conditions)
         for trial in range(b["cycle_trials"])
     ]
-    from vfilc.core.cache import Store, stage_code_key
-    from vfilc.runs.protocol import file_digest
-
     root = _out(out_dir)
-    store = Store.for_config(
-        root / "trials",
-        f"per_cycle_{spec.name}",
-        {
-            "task": spec.name,
-            "profile": prof,
-            "seed": seed,
-            "beyond": b,
-            "model": file_digest(Path(model_path)),
-        },  # fmt: skip
-        code=stage_code_key("per_cycle"),
-        regenerate="make reproduce",
-    )
-    with make_executor(workers, address) as ex:
-        tables = run_sweep(run_cycle_trial, specs, executor=ex, store=store, progress=progress)
-    table = _concat(tables)
-    root.mkdir(parents=True, exist_ok=True)
-    table.to_csv(root / f"per_cycle_{spec.name}.csv", index=False)
-    return table
+    config = {"task": spec.name, "profile": prof, "seed": seed, "beyond": b}
+    return run_stage(specs, root / "trials", f"per_cycle_{spec.name}", config,
+                     csv=root / f"per_cycle_{spec.name}.csv", fn=run_cycle_trial,
+                     code="per_cycle", workers=workers, address=address,
+                     progress=progress)  # fmt: skip
 
 
 def cycle_periods(trajectory: pd.DataFrame, table: pd.DataFrame, task: str) -> pd.DataFrame:
@@ -354,11 +304,9 @@ def run_d_filter(
     specs = d_filter_specs(prof, model_path, pole=pole, seed=seed)
     root = _out(out_dir)
     config = {"profile": prof, "seed": seed, "what": "d_filter", "pole": pole}
-    table = _concat(run_trials(specs, root / "trials", "d_filter_wiping", config,
-                               workers=workers, address=address, progress=progress))  # fmt: skip
-    root.mkdir(parents=True, exist_ok=True)
-    table.to_csv(root / "d_filter.csv", index=False)
-    return table
+    return run_stage(specs, root / "trials", "d_filter_wiping", config,
+                     csv=root / "d_filter.csv", workers=workers, address=address,
+                     progress=progress)  # fmt: skip
 
 
 # --- 4. the measured slope ------------------------------------------------------------------

@@ -374,6 +374,11 @@ class TrialSpec:
         check_seed(self.trial, "trial")
         check_seed(self.seed, "seed")
 
+    @classmethod
+    def non_vfil(cls, **fields: Any) -> TrialSpec:
+        """The non-VFIL baseline's trial: one iteration at the command, no ILC gains."""
+        return cls(method="non_vfil", gain_set="basic", n_iterations=1, **fields)
+
     @property
     def name(self) -> str:
         g = self.gain_set if self.method == "vfilc" else "none"

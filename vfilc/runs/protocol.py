@@ -10,7 +10,7 @@ sweep loses nothing and a changed one is never reused.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -68,39 +68,16 @@ def protocol_specs(
                 # the attempts shown in the chapter's videos
                 record = (f_cmd, condition, trial) == (f_video, cond_video, 0)
                 tseed = trial_seed(seed, f_cmd, spec.conditions.index(condition), trial)
+                common = dict(task=spec.name, condition=condition, f_cmd=f_cmd, trial=trial,
+                              max_retries=prof.max_retries, seed=tseed,
+                              trajectory_dir=trajectory_dir)  # fmt: skip
                 for gain_set in spec.gain_sets:
-                    out.append(
-                        TrialSpec(
-                            task=spec.name,
-                            method="vfilc",
-                            condition=condition,
-                            f_cmd=f_cmd,
-                            gain_set=gain_set,
-                            trial=trial,
-                            n_iterations=prof.n_iterations,
-                            max_retries=prof.max_retries,
-                            model_path=model_paths["vfilc"],
-                            seed=tseed,
-                            trajectory_dir=trajectory_dir,
-                            record_states=record and gain_set == "basic",
-                        )
-                    )
-                out.append(
-                    TrialSpec(
-                        task=spec.name,
-                        method="non_vfil",
-                        condition=condition,
-                        f_cmd=f_cmd,
-                        gain_set="basic",
-                        trial=trial,
-                        n_iterations=1,
-                        max_retries=prof.max_retries,
-                        model_path=model_paths["non_vfil"],
-                        seed=tseed,
-                        trajectory_dir=trajectory_dir,
-                        record_states=record,
-                    )
-                )
+                    out.append(TrialSpec(**common, method="vfilc", gain_set=gain_set,
+                                         n_iterations=prof.n_iterations,
+                                         model_path=model_paths["vfilc"],
+                                         record_states=record and gain_set == "basic"))  # fmt: skip
+                out.append(TrialSpec.non_vfil(**common, model_path=model_paths["non_vfil"],
+                                              record_states=record))  # fmt: skip
     return out
 
 
@@ -123,7 +100,6 @@ def run_protocol(
     run resumes without losing a trial.  The table is written to
     ``data/results/<task>.parquet`` and ``.csv``.
     """
-    import pandas as pd
 
     spec = check_task(task)
     prof = check_profile(profile)
@@ -134,16 +110,9 @@ def run_protocol(
     traj_dir = root / "trajectories" / spec.name
     specs = protocol_specs(spec.name, prof, model_paths, seed=seed, trajectory_dir=str(traj_dir))
     config = {"task": spec.name, "profile": prof, "seed": seed}
-    tables = run_trials(
-        specs, root / "trials", spec.name, config, workers=workers, address=address,
-        progress=progress,
-    )  # fmt: skip
-    table = pd.concat(tables, ignore_index=True)
-    table.attrs.update(trials_run=tables.ran, trials_reused=tables.reused)  # cache hits say so
-    atomic_parquet(table, root / f"{spec.name}.parquet")
-    from vfilc.core.cache import atomic_write
-
-    atomic_write(root / f"{spec.name}.csv", lambda fh: fh.write(table.to_csv(index=False).encode()))
+    table = run_stage(specs, root / "trials", spec.name, config,
+                      parquet=root / f"{spec.name}.parquet", csv=root / f"{spec.name}.csv",
+                      workers=workers, address=address, progress=progress)  # fmt: skip
     return table
 
 
@@ -179,21 +148,12 @@ def ablation_specs(
         for f_cmd in spec.trial_freqs:
             for ci, condition in enumerate(spec.conditions):
                 for trial in range(prof.n_trials):
-                    out.append(
-                        TrialSpec(
-                            task=spec.name,
-                            method="vfilc",
-                            condition=condition,
-                            f_cmd=f_cmd,
-                            gain_set="basic",
-                            trial=trial,
-                            n_iterations=1,
-                            max_retries=prof.max_retries,
-                            model_path=model_path,
-                            seed=trial_seed(seed, f_cmd, ci, trial),
-                            plant=plant,
-                        )  # fmt: skip
-                    )
+                    out.append(TrialSpec(task=spec.name, method="vfilc", condition=condition,
+                                         f_cmd=f_cmd, gain_set="basic", trial=trial,
+                                         n_iterations=1, max_retries=prof.max_retries,
+                                         model_path=model_path,
+                                         seed=trial_seed(seed, f_cmd, ci, trial),
+                                         plant=plant))  # fmt: skip
     return out
 
 
@@ -211,40 +171,33 @@ def run_ablation(
 ) -> Any:
     """Run (or resume) :func:`ablation_specs`; returns the attempts' table (with ``plant``),
     also written to ``data/results/ablation_<task>.csv``."""
-    import pandas as pd
 
     spec = check_task(task)
     prof = check_profile(profile)
     root = out_dir if out_dir is not None else DATA_DIR / "results"
     specs = ablation_specs(spec.name, prof, model_path, plants=plants, seed=seed)
     config = {"task": spec.name, "profile": prof, "seed": seed, "what": "ablation"}
-    tables = run_trials(
-        specs, root / "trials", f"ablation_{spec.name}", config, workers=workers,
-        address=address, progress=progress,
-    )  # fmt: skip
-    table = pd.concat(tables, ignore_index=True)
-    table.attrs.update(trials_run=tables.ran, trials_reused=tables.reused)
-    from vfilc.core.cache import atomic_write
-
-    atomic_write(
-        root / f"ablation_{spec.name}.csv", lambda fh: fh.write(table.to_csv(index=False).encode())
-    )
-    return table
+    return run_stage(specs, root / "trials", f"ablation_{spec.name}", config,
+                     csv=root / f"ablation_{spec.name}.csv", workers=workers, address=address,
+                     progress=progress)  # fmt: skip
 
 
 def run_trials(
-    specs: Sequence[TrialSpec],
+    specs: Sequence[Any],
     folder: Path,
     name: str,
     config: dict[str, Any],
     *,
+    fn: Callable[[Any], Any] = run_trial,
+    code: str = "trials",
     workers: int = 1,
     address: str | None = None,
     progress: bool = True,
 ) -> Any:
-    """Run (or resume) ``specs`` with :func:`run_trial` on ``workers`` local processes or a
-    Dask cluster; each finished trial is stored at once in ``folder/name/<key>/``, keyed by
-    ``config``, the model files the specs use and the code and assets that decide an attempt,
+    """Run (or resume) ``specs`` with ``fn`` (:func:`run_trial`) on ``workers`` local processes
+    or a Dask cluster; each finished trial is stored at once in ``folder/name/<key>/``, keyed
+    by ``config``, the model files the specs use (their ``model_path``) and the code and
+    assets that decide an attempt (:func:`vfilc.core.cache.stage_code_key` of stage ``code``),
     so an interrupted sweep loses no finished trial and a changed one is never reused.
     Returns the trials' tables in spec order (with ``.ran`` and ``.reused`` counts)."""
     from vfilc.core.cache import Store, stage_code_key
@@ -258,11 +211,44 @@ def run_trials(
         {**config, "models": sorted(models.values())},
         # everything that decides an attempt: the plant, the controller, the model's step (its
         # arithmetic, not only its weights), the ILC, the frequency measure, the scenes, assets
-        code=stage_code_key("trials"),
+        code=stage_code_key(code),
         regenerate=f"make reproduce (or delete {folder / name})",
     )
     with make_executor(workers, address) as ex:
-        return run_sweep(run_trial, list(specs), executor=ex, store=store, progress=progress)
+        return run_sweep(fn, list(specs), executor=ex, store=store, progress=progress)
+
+
+def run_stage(
+    specs: Sequence[Any],
+    folder: Path,
+    name: str,
+    config: dict[str, Any],
+    *,
+    csv: Path | None = None,
+    parquet: Path | None = None,
+    fn: Callable[[Any], Any] = run_trial,
+    code: str = "trials",
+    workers: int = 1,
+    address: str | None = None,
+    progress: bool = True,
+) -> Any:
+    """One stage of trials, the one way every stage runs them: :func:`run_trials` (stored
+    per trial, resumable), the tables concatenated in spec order with ``trials_run`` and
+    ``trials_reused`` in ``attrs`` (cache hits say so), written atomically to ``csv`` and
+    ``parquet`` where given."""
+    import pandas as pd
+
+    from vfilc.core.cache import atomic_write
+
+    tables = run_trials(specs, folder, name, config, fn=fn, code=code, workers=workers,
+                        address=address, progress=progress)  # fmt: skip
+    table = pd.concat(tables, ignore_index=True)
+    table.attrs.update(trials_run=tables.ran, trials_reused=tables.reused)
+    if parquet is not None:
+        atomic_parquet(table, parquet)
+    if csv is not None:
+        atomic_write(csv, lambda fh: fh.write(table.to_csv(index=False).encode()))
+    return table
 
 
 def file_digest(path: Path) -> str:
