@@ -67,6 +67,7 @@ bench: $(STAMP)
 	env $$($(PINS)) $(BIN)/python benchmarks/profile_iteration.py wiping
 	env $$($(PINS)) $(BIN)/python benchmarks/bench_video.py
 	$(BIN)/python benchmarks/bench_determinism.py
+	$(BIN)/python benchmarks/bench_training.py
 
 # JupyterLab refuses to run as root (as in a container) unless told --allow-root; the flag is
 # added only then, so that a normal user keeps the server's guard against running as root.
