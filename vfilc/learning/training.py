@@ -155,8 +155,8 @@ class TrainingSchedule:
     epochs; batches of 5 windows, because one thread computes a window-step at the same cost
     in batches of 5 as of 20, so four times the updates come free; and at most ``epochs``
     epochs, fewer where the loss levels off (:class:`vfilc.learning.train.PlateauStop`:
-    ``patience``, ``min_improvement``), ending on ``final_epochs`` epochs at ``final_lr_factor`` times the
-    rate.  The ``paper`` profile runs the paper's schedule to its end.
+    ``patience``, ``min_improvement``), ending on ``final_epochs`` epochs at ``final_lr_factor``
+    times the rate.  The ``paper`` profile runs the paper's schedule to its end.
     """
 
     epochs: int  #: the most epochs a model trains
