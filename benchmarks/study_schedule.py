@@ -169,6 +169,12 @@ def main(argv=None) -> int:
         help="reference: the full profile's own schedule (plateau stop) on the same split; "
         "files get the suffix _plateau, its one budget is the schedule's epochs",
     )
+    p.add_argument(
+        "--all-demos",
+        action="store_true",
+        help="train on every demonstration (nothing held out), constant lr as the main run: "
+        "the issue's data at the study's budgets; files get the suffix _all18c",
+    )
     p.add_argument("--out", type=Path, default=DATA_DIR / "study")
     p.add_argument("--skip-eval", action="store_true")
     p.add_argument("--summary", action="store_true", help="print the table of OUT's CSVs")
@@ -214,11 +220,14 @@ def main(argv=None) -> int:
         return 0
     demos = load_demos(TASK)
     train_demos, held_demos, ids = split_demos(demos)
+    if args.all_demos:
+        train_demos = train_demos + held_demos
+        ids["train"] += ids["held"]
     print(f"{len(demos)} demos: train {ids['train']}\nheld out {ids['held']}", flush=True)
     ins, outs = build_dataset(train_demos, TASK, "vfilc")
     h_ins, h_outs = build_dataset(held_demos, TASK, "vfilc")
     base = dataclasses.replace(schedule_for("full"), plateau_stop=args.plateau)
-    tag = "_plateau" if args.plateau else ""
+    tag = "_plateau" if args.plateau else ("_all18c" if args.all_demos else "")
     if args.plateau:
         budgets = [base.epochs]
     window = min(base.window, min(len(a) for a in ins) - 1)
