@@ -322,76 +322,36 @@ def test_non_vfil_trial_is_one_iteration_at_the_command(tmp_path):
     assert table.f_res.iloc[0] == pytest.approx(0.6, rel=0.03)
 
 
-def test_trial_spec_refuses_bad_input():
+GOOD_SPEC = dict(task="wiping", method="vfilc", condition="h10cm", f_cmd=1.0, gain_set="basic",
+                 trial=0, n_iterations=3, max_retries=2, model_path="m", seed=0)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"condition": "salt"}, "condition"),
+        ({"task": "cooking", "condition": "salt"}, "task"),
+        ({"gain_set": "huge"}, "gain"),
+        ({"f_cmd": -1.0}, "f_cmd"),
+        ({"episode_s": 0.0}, "episode_s"),
+        ({"episode_s": -3.0}, "episode_s"),
+        ({"episode_s": float("nan")}, "episode_s"),
+        ({"episode_s": "15"}, "episode_s"),
+    ],
+)
+def test_trial_spec_refuses_bad_input(change, match):
     from vfilc.runs.experiment import TrialSpec
 
-    with pytest.raises(ConfigError, match="condition"):
-        TrialSpec(
-            task="wiping",
-            method="vfilc",
-            condition="salt",
-            f_cmd=1.0,
-            gain_set="basic",
-            trial=0,
-            n_iterations=3,
-            max_retries=2,
-            model_path="m",
-            seed=0,
-        )
-    with pytest.raises(ConfigError, match="task"):
-        TrialSpec(
-            task="cooking",
-            method="vfilc",
-            condition="salt",
-            f_cmd=1.0,
-            gain_set="basic",
-            trial=0,
-            n_iterations=3,
-            max_retries=2,
-            model_path="m",
-            seed=0,
-        )
-    with pytest.raises(ConfigError, match="gain"):
-        TrialSpec(
-            task="wiping",
-            method="vfilc",
-            condition="h10cm",
-            f_cmd=1.0,
-            gain_set="huge",
-            trial=0,
-            n_iterations=3,
-            max_retries=2,
-            model_path="m",
-            seed=0,
-        )
-    with pytest.raises(ConfigError, match="f_cmd"):
-        TrialSpec(
-            task="wiping",
-            method="vfilc",
-            condition="h10cm",
-            f_cmd=-1.0,
-            gain_set="basic",
-            trial=0,
-            n_iterations=3,
-            max_retries=2,
-            model_path="m",
-            seed=0,
-        )
-    for bad in (0.0, -3.0, float("nan"), "15"):
-        with pytest.raises(ConfigError, match="episode_s"):
-            TrialSpec(
-                task="wiping",
-                method="vfilc",
-                condition="h10cm",
-                f_cmd=1.0,
-                gain_set="basic",
-                trial=0,
-                n_iterations=3,
-                max_retries=2,
-                model_path="m",
-                seed=0,
-                episode_s=bad,
-            )
+    TrialSpec(**GOOD_SPEC)  # the unchanged spec is fine
+    with pytest.raises(ConfigError, match=match):
+        TrialSpec(**{**GOOD_SPEC, **change})
+
+
+def test_trial_spec_is_built_by_name_only():
+    from vfilc.runs.experiment import TrialSpec
+
+    with pytest.raises(TypeError):
+        TrialSpec(*GOOD_SPEC.values())
 
 
 def test_protocol_follows_the_paper_counts():
