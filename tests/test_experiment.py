@@ -474,3 +474,93 @@ def test_ablation_runs_the_same_trials_on_each_plant():
     assert all(proto[(s.f_cmd, s.condition, s.trial)] == s.seed for s in specs)
     with pytest.raises(ConfigError, match="plant"):
         ablation_specs("wiping", "ci", "m.pt", plants=("frictionless",))
+
+
+@pytest.mark.slow
+def test_a_one_iteration_trial_is_the_first_iteration_of_a_longer_one(tmp_path):
+    """What lets the ablation read the protocol's full-plant trials: on the follower's own
+    physics, the attempts of a trial's first iteration do not depend on how many iterations
+    follow, nor on what the trial writes to disk."""
+    import pandas as pd
+
+    from vfilc.runs.experiment import TrialSpec, run_trial
+    from vfilc.runs.protocol import first_iteration
+
+    common = dict(task="wiping", method="vfilc", condition="h10cm", f_cmd=1.0,
+                  gain_set="basic", trial=0, max_retries=1, model_path="unused", seed=11,
+                  episode_s=6.0)  # fmt: skip
+
+    def run(**kw):
+        spec = TrialSpec(**common, **kw)
+        return run_trial(spec, env=ArmOnlyEnv(), predictor=Replay(0.6, amp=0.1))
+
+    longer = run(n_iterations=3, trajectory_dir=str(tmp_path), record_states=True)
+    alone = run(n_iterations=1)
+    assert longer.iteration.max() > 1 and (longer.iteration == 1).sum() == len(alone)
+    pd.testing.assert_frame_equal(first_iteration(longer), alone, check_exact=True)
+
+
+def test_run_ablation_reads_the_protocols_full_plant_trials_instead_of_running_them(tmp_path):
+    import pandas as pd
+
+    from vfilc.core.parallel import trial_name
+    from vfilc.runs.protocol import (
+        _protocol_stage,
+        ablation_specs,
+        first_iteration,
+        run_ablation,
+        trials_store,
+    )
+
+    models = {}
+    for method in ("vfilc", "non_vfil"):
+        path = tmp_path / f"{method}.pt"
+        path.write_bytes(method.encode())
+        models[method] = str(path)
+    # the protocol has stored every VFILC trial but one, each with a failed first attempt
+    pspecs, config = _protocol_stage("wiping", check_profile_ci(), models, 0, tmp_path)
+    store = trials_store(pspecs, tmp_path / "trials", "wiping", config)
+    stored = {}
+    vfilc_basic = [p for p in pspecs if p.method == "vfilc" and p.gain_set == "basic"]
+    for k, p in enumerate(vfilc_basic[1:]):
+        t = pd.DataFrame({"plant": "full", "f_cmd": p.f_cmd, "condition": p.condition,
+                          "trial": p.trial, "n_iterations": 4, "iteration": [1, 1, 2],
+                          "attempt": [0, 1, 0], "success": [False, True, True],
+                          "f_res": [np.nan, 0.5 + k, 0.6 + k], "complete": False})  # fmt: skip
+        store.save(trial_name(p), t)
+        stored[(p.f_cmd, p.condition, p.trial)] = t
+    ran = []
+
+    def fake(spec):
+        ran.append(spec)
+        return pd.DataFrame({"plant": [spec.plant], "f_cmd": spec.f_cmd,
+                             "condition": spec.condition, "trial": spec.trial,
+                             "n_iterations": 1, "iteration": 1, "attempt": 0, "success": True,
+                             "f_res": -1.0, "complete": True})  # fmt: skip
+
+    table = run_ablation("wiping", "ci", models["vfilc"], protocol_models=models,
+                         out_dir=tmp_path, progress=False, fn=fake)  # fmt: skip
+    specs = ablation_specs("wiping", "ci", models["vfilc"])
+    full = [s for s in specs if s.plant == "full"]
+    # only the one full-plant trial the protocol lacks ran, with the other plants' trials
+    assert [s for s in ran if s.plant == "full"] == [full[0]]
+    assert len(ran) == len(specs) - len(stored)
+    assert table.attrs["trials_reused"] == len(stored)
+    for key, t in stored.items():
+        rows = table[(table.plant == "full") & (table.f_cmd == key[0])
+                     & (table.condition == key[1]) & (table.trial == key[2])]  # fmt: skip
+        expected = first_iteration(t)
+        np.testing.assert_array_equal(rows.f_res.to_numpy(), expected.f_res.to_numpy())
+        assert rows.attempt.tolist() == [0, 1] and rows.n_iterations.tolist() == [1, 1]
+        assert rows.complete.all()
+    # without the protocol's models every trial runs
+    ran.clear()
+    run_ablation("wiping", "ci", models["vfilc"], out_dir=tmp_path / "alone", progress=False,
+                 fn=fake)  # fmt: skip
+    assert len(ran) == len(specs)
+
+
+def check_profile_ci():
+    from vfilc.core.config import check_profile
+
+    return check_profile("ci")

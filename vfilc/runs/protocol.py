@@ -10,7 +10,7 @@ sweep loses nothing and a changed one is never reused.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,10 @@ __all__ = [
     "ABLATION_PLANTS",
     "ablation_specs",
     "run_ablation",
+    "first_iteration",
+    "protocol_first_iterations",
     "run_trials",
+    "trials_store",
     "file_digest",
 ]
 
@@ -107,13 +110,73 @@ def run_protocol(
         if method not in model_paths:
             raise ConfigError(f"model_paths lacks the {method!r} model of {task}")
     root = out_dir if out_dir is not None else DATA_DIR / "results"
-    traj_dir = root / "trajectories" / spec.name
-    specs = protocol_specs(spec.name, prof, model_paths, seed=seed, trajectory_dir=str(traj_dir))
-    config = {"task": spec.name, "profile": prof, "seed": seed}
+    specs, config = _protocol_stage(spec.name, prof, model_paths, seed, root)
     table = run_stage(specs, root / "trials", spec.name, config,
                       parquet=root / f"{spec.name}.parquet", csv=root / f"{spec.name}.csv",
                       workers=workers, address=address, progress=progress)  # fmt: skip
     return table
+
+
+def _protocol_stage(
+    task: str, prof: Profile, model_paths: dict[str, str], seed: int, root: Path
+) -> tuple[list[TrialSpec], dict[str, Any]]:
+    """The specs and the store configuration of :func:`run_protocol` (stored under
+    ``root / "trials" / task``), for it and for the stages that read its trials."""
+    traj_dir = root / "trajectories" / task
+    specs = protocol_specs(task, prof, model_paths, seed=seed, trajectory_dir=str(traj_dir))
+    return specs, {"task": task, "profile": prof, "seed": seed}
+
+
+#: Fields of a :class:`TrialSpec` that do not change what its attempts do: how many iterations
+#: follow (an attempt depends only on the attempts before it) and what is written to disk.
+_OUTCOME_FREE = ("n_iterations", "trajectory_dir", "record_states")
+
+
+def _run_fields(spec: TrialSpec) -> tuple[Any, ...]:
+    return tuple(v for k, v in sorted(vars(spec).items()) if k not in _OUTCOME_FREE)
+
+
+def first_iteration(table: Any) -> Any:
+    """The table a one-iteration VFILC trial gives, from the table of the same trial run for
+    more iterations: its first iteration's attempts, with ``n_iterations`` 1 and ``complete``
+    recomputed.  An attempt depends on nothing after it, so the two are the same run
+    (``tests/test_experiment.py`` checks them bit for bit)."""
+    out = table[table["iteration"] == 1].reset_index(drop=True)
+    out["n_iterations"] = 1
+    out["complete"] = int(out["success"].sum()) == 1
+    return out
+
+
+def protocol_first_iterations(
+    specs: Sequence[TrialSpec],
+    task: str,
+    profile: str | Profile,
+    model_paths: dict[str, str],
+    *,
+    seed: int = 0,
+    out_dir: Path | None = None,
+) -> dict[int, Any]:
+    """The one-iteration VFILC trials among ``specs`` that the protocol of ``task`` has already
+    run and stored, as :func:`first_iteration` tables keyed by their index in ``specs``.
+
+    A spec is matched only by a protocol trial that is the same run: every field but
+    :data:`_OUTCOME_FREE` equal (model file, seed, command, condition, gains, plant, retries),
+    read from the protocol's own store, whose key holds the model files' contents and the
+    code.  Trials the protocol has not stored are left out (the caller runs them)."""
+    from vfilc.core.parallel import trial_name
+
+    spec = check_task(task)
+    prof = check_profile(profile)
+    root = out_dir if out_dir is not None else DATA_DIR / "results"
+    pspecs, config = _protocol_stage(spec.name, prof, model_paths, seed, root)
+    store = trials_store(pspecs, root / "trials", spec.name, config)
+    index = {_run_fields(p): p for p in pspecs if p.method == "vfilc"}
+    found: dict[int, Any] = {}
+    for i, s in enumerate(specs):
+        match = index.get(_run_fields(s)) if s.n_iterations == 1 else None
+        if match is not None and store.has(trial_name(match)):
+            found[i] = first_iteration(store.load(trial_name(match)))
+    return found
 
 
 #: The plants of the ablation, from none of the speed-resisting effects to all of them.
@@ -163,23 +226,33 @@ def run_ablation(
     model_path: str,
     *,
     plants: Sequence[str] = ABLATION_PLANTS,
+    protocol_models: dict[str, str] | None = None,
     workers: int = 1,
     address: str | None = None,
     seed: int = 0,
     out_dir: Path | None = None,
     progress: bool = True,
+    fn: Callable[[Any], Any] = run_trial,
 ) -> Any:
     """Run (or resume) :func:`ablation_specs`; returns the attempts' table (with ``plant``),
-    also written to ``data/results/ablation_<task>.csv``."""
+    also written to ``data/results/ablation_<task>.csv``.
+
+    With ``protocol_models`` (the protocol's ``model_paths``), the full-plant trials the
+    protocol has already run are read from its store (:func:`protocol_first_iterations`)
+    instead of being run again; they count as reused."""
 
     spec = check_task(task)
     prof = check_profile(profile)
     root = out_dir if out_dir is not None else DATA_DIR / "results"
     specs = ablation_specs(spec.name, prof, model_path, plants=plants, seed=seed)
+    given = {}
+    if protocol_models is not None:
+        given = protocol_first_iterations(specs, spec.name, prof, protocol_models, seed=seed,
+                                          out_dir=root)  # fmt: skip
     config = {"task": spec.name, "profile": prof, "seed": seed, "what": "ablation"}
     return run_stage(specs, root / "trials", f"ablation_{spec.name}", config,
                      csv=root / f"ablation_{spec.name}.csv", workers=workers, address=address,
-                     progress=progress)  # fmt: skip
+                     progress=progress, fn=fn, given=given)  # fmt: skip
 
 
 def run_trials(
@@ -200,12 +273,24 @@ def run_trials(
     assets that decide an attempt (:func:`vfilc.core.cache.stage_code_key` of stage ``code``),
     so an interrupted sweep loses no finished trial and a changed one is never reused.
     Returns the trials' tables in spec order (with ``.ran`` and ``.reused`` counts)."""
-    from vfilc.core.cache import Store, stage_code_key
     from vfilc.core.parallel import make_executor, run_sweep
+
+    store = trials_store(specs, folder, name, config, code=code)
+    with make_executor(workers, address) as ex:
+        return run_sweep(fn, list(specs), executor=ex, store=store, progress=progress)
+
+
+def trials_store(
+    specs: Sequence[Any], folder: Path, name: str, config: dict[str, Any], *, code: str = "trials"
+) -> Any:
+    """The store :func:`run_trials` keeps ``specs``' results in: ``folder/name/<key>/``, the key
+    hashing ``config``, the contents of the model files the specs use and the code of stage
+    ``code``."""
+    from vfilc.core.cache import Store, stage_code_key
 
     paths = sorted({s.model_path for s in specs})
     models = {p: file_digest(Path(p)) for p in paths}
-    store = Store.for_config(
+    return Store.for_config(
         folder,
         name,
         {**config, "models": sorted(models.values())},
@@ -214,8 +299,6 @@ def run_trials(
         code=stage_code_key(code),
         regenerate=f"make reproduce (or delete {folder / name})",
     )
-    with make_executor(workers, address) as ex:
-        return run_sweep(fn, list(specs), executor=ex, store=store, progress=progress)
 
 
 def run_stage(
@@ -231,19 +314,32 @@ def run_stage(
     workers: int = 1,
     address: str | None = None,
     progress: bool = True,
+    given: Mapping[int, Any] | None = None,
 ) -> Any:
     """One stage of trials, the one way every stage runs them: :func:`run_trials` (stored
     per trial, resumable), the tables concatenated in spec order with ``trials_run`` and
     ``trials_reused`` in ``attrs`` (cache hits say so), written atomically to ``csv`` and
-    ``parquet`` where given."""
+    ``parquet`` where given.  ``given`` maps spec indices to tables another stage has
+    already produced for the same run (:func:`protocol_first_iterations`): those are not run
+    and count as reused."""
     import pandas as pd
 
     from vfilc.core.cache import atomic_write
+    from vfilc.core.parallel import SweepResults
 
-    tables = run_trials(specs, folder, name, config, fn=fn, code=code, workers=workers,
-                        address=address, progress=progress)  # fmt: skip
+    given = dict(given or {})
+    if not set(given) <= set(range(len(specs))):
+        raise ConfigError(f"given: indices {sorted(set(given) - set(range(len(specs))))} "
+                          f"are not specs of this stage")  # fmt: skip
+    todo = [s for i, s in enumerate(specs) if i not in given]
+    ran = SweepResults([], 0)
+    if todo:
+        ran = run_trials(todo, folder, name, config, fn=fn, code=code, workers=workers,
+                         address=address, progress=progress)  # fmt: skip
+    it = iter(ran)
+    tables = [given[i] if i in given else next(it) for i in range(len(specs))]
     table = pd.concat(tables, ignore_index=True)
-    table.attrs.update(trials_run=tables.ran, trials_reused=tables.reused)
+    table.attrs.update(trials_run=ran.ran, trials_reused=ran.reused + len(given))
     if parquet is not None:
         atomic_parquet(table, parquet)
     if csv is not None:
