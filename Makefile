@@ -68,6 +68,7 @@ bench: $(STAMP)
 	env $$($(PINS)) $(BIN)/python benchmarks/bench_video.py
 	$(BIN)/python benchmarks/bench_determinism.py
 	$(BIN)/python benchmarks/bench_training.py
+	$(BIN)/python benchmarks/profile_training.py
 
 # JupyterLab refuses to run as root (as in a container) unless told --allow-root; the flag is
 # added only then, so that a normal user keeps the server's guard against running as root.

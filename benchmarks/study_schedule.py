@@ -129,15 +129,17 @@ def summary(out: Path) -> None:
     """Print one line per (schedule, budget): losses, then per surface and f_ref the f_res of
     every seed ('x:<failure>' for a failed run)."""
     short = {"no_round_trip_15s": "NRT", "speed_limit": "SPD", "not_measurable": "NM"}
-    for tag in ("", "_plateau", "_all18"):
-        b, e = out / f"budgets{tag}.csv", out / f"extrapolation{tag}.csv"
-        if not b.exists():
-            continue
+    names = {"": "constant lr, 12 demos", "_plateau": "full profile as is (plateau), 12 demos",
+             "_all18": "the package's full model, all 18 demos (no held-out)",
+             "_all18c": "constant lr, all 18 demos (no held-out)"}  # fmt: skip
+    for b in sorted(out.glob("budgets*.csv")):
+        tag = b.stem[len("budgets") :]
+        e = out / f"extrapolation{tag}.csv"
         bud = pd.read_csv(b).sort_values("epochs")
         ex = pd.read_csv(e) if e.exists() else pd.DataFrame(columns=["epochs"])
-        names = {"": "constant lr, 12 demos", "_plateau": "full profile as is (plateau), 12 demos",
-                 "_all18": "the package's full model, all 18 demos (no held-out)"}  # fmt: skip
-        print(f"== {names[tag]}")
+        base, _, variant = tag.partition("_h")
+        label = names.get(base, base)
+        print(f"== {label}" + (f", hidden/seed variant _h{variant}" if variant else ""))
         for r in bud.itertuples():
             print(
                 f"E={r.epochs:3d} (run {getattr(r, 'epochs_run', r.epochs)}) wall {r.wall_s:6.1f} s"
@@ -176,6 +178,10 @@ def main(argv=None) -> int:
         "the issue's data at the study's budgets; files get the suffix _all18c",
     )
     p.add_argument("--out", type=Path, default=DATA_DIR / "study")
+    p.add_argument("--hidden", type=int, default=None, help="LSTM units (default: the profile's)")
+    p.add_argument(
+        "--train-seed", type=int, default=None, help="training seed (default: the profile's)"
+    )
     p.add_argument("--skip-eval", action="store_true")
     p.add_argument("--summary", action="store_true", help="print the table of OUT's CSVs")
     p.add_argument(
@@ -228,6 +234,13 @@ def main(argv=None) -> int:
     h_ins, h_outs = build_dataset(held_demos, TASK, "vfilc")
     base = dataclasses.replace(schedule_for("full"), plateau_stop=args.plateau)
     tag = "_plateau" if args.plateau else ("_all18c" if args.all_demos else "")
+    if args.hidden is not None or args.train_seed is not None:
+        base = dataclasses.replace(
+            base,
+            hidden=args.hidden or base.hidden,
+            seed=base.seed if args.train_seed is None else args.train_seed,
+        )
+        tag += f"_h{base.hidden}s{base.seed}"  # e.g. _all18c_h128s0
     if args.plateau:
         budgets = [base.epochs]
     window = min(base.window, min(len(a) for a in ins) - 1)
