@@ -37,6 +37,7 @@ from vfilc.learning.model import (
 
 __all__ = [
     "PlateauStop",
+    "TrainingSchedule",
     "TrainResult",
     "train",
 ]
@@ -113,6 +114,81 @@ class PlateauStop:
         if len(losses) >= turn + self.final_epochs:
             return None
         return float(self.final_lr_factor)
+
+
+@dataclass(frozen=True)
+class TrainingSchedule:
+    """How one model is trained (the paper: 5000 epochs of whole episodes, lr 1e-4, batch 20).
+
+    The profile sets the epochs, the windows (or whole episodes), the layer count, the
+    learning rate, the batch size, the device and whether to stop at a plateau
+    (:func:`vfilc.learning.training.schedule_for`).  Two cores allow a few dozen epochs of
+    windows, not thousands, and ``full`` and ``ci`` are built for that (see the deviations
+    page): a learning rate ten times the paper's, because at 1e-4 the models had not left
+    their first plateau after 20 epochs; batches of 5 windows, because one thread computes a
+    window-step at the same cost in batches of 5 as of 20, so four times the updates come
+    free; and at most ``epochs`` epochs, fewer where the loss levels off (:class:`PlateauStop`:
+    ``patience``, ``min_improvement``), ending on ``final_epochs`` epochs at ``final_lr_factor``
+    times the rate.  The ``paper`` profile runs the paper's schedule to its end.
+    """
+
+    epochs: int  #: the most epochs a model trains
+    window: int | None  #: model steps per training window; None: whole episodes
+    windows_per_sequence: int | None
+    num_layers: int
+    anchored: bool = True  #: one window per sequence starts at the beginning of the task
+    input_noise: float = 0.1  #: std of the noise on the standardised follower inputs
+    label_noise: float = 0.5  #: std (Hz) of the per-window shift of the frequency label
+    hidden: int = DEFAULT_HIDDEN
+    lr: float = 1e-3
+    batch_size: int = 5
+    seed: int = 0
+    device: str = "cpu"  #: where it trains ("cpu" or "cuda"), resolved from the profile
+    plateau_stop: bool = True  #: stop where the loss levels off (else run every epoch)
+    patience: int = 3  #: epochs per block of the plateau rule
+    min_improvement: float = 0.1  #: a block less than this much lower than the last: level
+    final_epochs: int = 3  #: epochs at the lower rate once the loss has levelled off
+    final_lr_factor: float = 0.1  #: the lower rate as a fraction of ``lr``
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "num_layers", "hidden"):
+            check_positive_int(getattr(self, name), name)
+        for name in ("window", "windows_per_sequence"):
+            if getattr(self, name) is not None:
+                check_positive_int(getattr(self, name), name)
+        check_positive_int(self.batch_size, "batch_size")
+        check_seed(self.seed)
+        for name in ("anchored", "plateau_stop"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        for name in ("lr", "input_noise", "label_noise"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, numbers.Real)
+                or not math.isfinite(float(value))
+                or value < 0
+                or (name == "lr" and value == 0)
+            ):
+                allowed = "a positive finite number" if name == "lr" else "a number >= 0"
+                raise ConfigError(f"{name} must be {allowed}, got {value!r}")
+        if self.device not in ("cpu", "cuda"):
+            raise ConfigError(f"device must be 'cpu' or 'cuda', got {self.device!r}")
+        stop = self.stop  # checks patience, min_improvement, final_epochs, final_lr_factor
+        if stop is not None and stop.final_epochs >= self.epochs:
+            raise ConfigError(f"epochs={self.epochs} must exceed final_epochs={self.final_epochs}")
+
+    @property
+    def stop(self) -> PlateauStop | None:
+        """The plateau rule of this schedule (None: every epoch runs)."""
+        if not self.plateau_stop:
+            return None
+        return PlateauStop(
+            patience=self.patience,
+            min_improvement=self.min_improvement,
+            final_epochs=self.final_epochs,
+            final_lr_factor=self.final_lr_factor,
+        )
 
 
 @dataclass
