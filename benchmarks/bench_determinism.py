@@ -36,8 +36,10 @@ if kind == "train":
     ins = [rng.standard_normal((1000, 22)).cumsum(0) * 0.01 for _ in range(6)]
     outs = [rng.standard_normal((1000, 42)).cumsum(0) * 0.01 for _ in range(6)]
     t = time.perf_counter()
-    train.train(ins, outs, epochs=3, lr=1e-3, batch_size=5, window=300, num_layers=2,
-                progress=False)
+    schedule = train.TrainingSchedule(epochs=3, lr=1e-3, batch_size=5, window=300,
+                                      windows_per_sequence=None, num_layers=2, anchored=False,
+                                      input_noise=0.0, label_noise=0.0, plateau_stop=False)
+    train.train(ins, outs, schedule, progress=False)
     print(json.dumps({"s": time.perf_counter() - t}))
 elif kind.startswith("step"):
     layers = int(kind[4:])

@@ -28,7 +28,7 @@ import json, sys, time
 import vfilc  # the pins first
 import numpy as np, torch
 from vfilc.learning.model import N_INPUTS, N_OUTPUTS
-from vfilc.learning.train import train
+from vfilc.learning.train import TrainingSchedule, train
 torch.set_num_threads(1)
 a = json.loads(sys.argv[1])
 rng = np.random.default_rng(0)
@@ -36,10 +36,14 @@ n_seq, T = a["sequences"], a["length"]
 t = np.arange(T)[:, None] / 25.0
 xs = [np.sin(2 * np.pi * 0.5 * t + rng.uniform(0, 6, N_INPUTS)) for _ in range(n_seq)]
 ys = [np.cos(2 * np.pi * 0.5 * t + rng.uniform(0, 6, N_OUTPUTS)) for _ in range(n_seq)]
-kw = dict(lr=1e-3, window=a["window"], num_layers=2, hidden=200, progress=False)
-train(xs[:2], ys[:2], epochs=1, batch_size=2, windows_per_sequence=1, **kw)  # warm-up
+# train's former defaults (no noise, no anchoring, no plateau rule) and the full profile's net
+kw = dict(epochs=1, lr=1e-3, window=a["window"], num_layers=2, hidden=200, anchored=False,
+          input_noise=0.0, label_noise=0.0, plateau_stop=False)
+warm = TrainingSchedule(batch_size=2, windows_per_sequence=1, **kw)
+train(xs[:2], ys[:2], warm, progress=False)  # warm-up
+timed = TrainingSchedule(batch_size=a["batch"], windows_per_sequence=a["per_sequence"], **kw)
 t0 = time.perf_counter()
-res = train(xs, ys, epochs=1, batch_size=a["batch"], windows_per_sequence=a["per_sequence"], **kw)
+res = train(xs, ys, timed, progress=False)
 dt = time.perf_counter() - t0
 print(json.dumps({"seconds": dt, "windows": n_seq * a["per_sequence"],
                   "capability": torch.backends.cpu.get_cpu_capability()}))

@@ -210,11 +210,18 @@ def test_training_on_a_missing_gpu_is_refused():
     from vfilc.learning.train import train
 
     ins, outs = _tiny_sequences(n=1)
+    one = {
+        "epochs": 1,
+        "window": None,
+        "windows_per_sequence": None,
+        "num_layers": 1,
+        "plateau_stop": False,
+    }
     if not __import__("torch").cuda.is_available():
         with pytest.raises(ConfigError, match="no GPU"):
-            train(ins, outs, epochs=1, device="cuda", progress=False)
+            train(ins, outs, learning.TrainingSchedule(**one, device="cuda"), progress=False)
     with pytest.raises(ConfigError, match="device"):
-        train(ins, outs, epochs=1, device="abacus", progress=False)
+        learning.TrainingSchedule(**one, device="abacus")
 
 
 def test_epoch_cost_is_estimated_from_one_batch():

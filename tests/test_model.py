@@ -23,7 +23,7 @@ from vfilc.learning.model import (
     save_model,
 )
 from vfilc.learning.step import StepPredictor
-from vfilc.learning.train import train
+from vfilc.learning.train import TrainingSchedule, train
 
 SMALL = {"hidden": 16, "num_layers": 2}
 
@@ -252,9 +252,28 @@ def test_step_output_is_not_overwritten() -> None:
 # ----------------------------------------------------------------------------- training
 
 
+def _schedule(**fields) -> TrainingSchedule:
+    """A schedule for the toy: ``SMALL``, and what ``train`` did before it took a schedule
+    (lr 1e-4, batches of 20, whole episodes, no noise, no anchoring, no plateau rule), with
+    ``fields`` over them."""
+    base = {
+        "epochs": 1,
+        "window": None,
+        "windows_per_sequence": None,
+        "lr": 1e-4,
+        "batch_size": 20,
+        "anchored": False,
+        "input_noise": 0.0,
+        "label_noise": 0.0,
+        "plateau_stop": False,
+        **SMALL,
+    }
+    return TrainingSchedule(**{**base, **fields})
+
+
 def test_training_reduces_loss() -> None:
     xs, ys = _sine_data()
-    res = train(xs, ys, epochs=40, lr=1e-2, batch_size=2, progress=False, **SMALL)
+    res = train(xs, ys, _schedule(epochs=40, lr=1e-2, batch_size=2), progress=False)
     assert len(res.losses) == 40
     assert res.losses[-1] < 0.3 * res.losses[0]
     assert not res.net.training
@@ -270,9 +289,9 @@ def test_training_reduces_loss() -> None:
 def test_training_windows_and_unequal_lengths() -> None:
     xs, ys = _sine_data(n_seq=3, T=30)
     xs[1], ys[1] = xs[1][:20], ys[1][:20]
-    res = train(xs, ys, epochs=3, lr=1e-2, batch_size=2, progress=False, **SMALL)
+    res = train(xs, ys, _schedule(epochs=3, lr=1e-2, batch_size=2), progress=False)
     assert len(res.losses) == 3 and all(np.isfinite(res.losses))
-    res = train(xs, ys, epochs=3, window=8, batch_size=4, progress=False, **SMALL)
+    res = train(xs, ys, _schedule(epochs=3, window=8, batch_size=4), progress=False)
     assert len(res.losses) == 3 and all(np.isfinite(res.losses))
 
 
@@ -289,41 +308,42 @@ def _assert_same(a: VFILCNet, b: VFILCNet) -> None:
 
 def test_same_seed_same_weights() -> None:
     xs, ys = _sine_data()
-    kw = {"epochs": 3, "lr": 1e-3, "batch_size": 3, "window": 10, "progress": False, **SMALL}
+    kw = {"epochs": 3, "lr": 1e-3, "batch_size": 3, "window": 10}
     torch.manual_seed(123)
     before = torch.rand(1)
     torch.manual_seed(123)
-    a = train(xs, ys, seed=7, **kw)
+    a = train(xs, ys, _schedule(seed=7, **kw), progress=False)
     after = torch.rand(1)
     assert torch.equal(before, after)  # the caller's torch RNG is left alone
-    b = train(xs, ys, seed=7, **kw)
+    b = train(xs, ys, _schedule(seed=7, **kw), progress=False)
     _assert_same(a.net, b.net)
     assert a.losses == b.losses
-    c = train(xs, ys, seed=8, **kw)
+    c = train(xs, ys, _schedule(seed=8, **kw), progress=False)
     assert not torch.equal(a.net.fc.weight, c.net.fc.weight)
 
 
 def test_resume_equals_uninterrupted(tmp_path) -> None:
     xs, ys = _sine_data()
-    kw = {"lr": 1e-3, "batch_size": 3, "window": 10, "seed": 2, "progress": False, **SMALL}
-    straight = train(xs, ys, epochs=6, **kw)
+    kw = {"lr": 1e-3, "batch_size": 3, "window": 10, "seed": 2}
+    straight = train(xs, ys, _schedule(epochs=6, **kw), progress=False)
     ckpt = tmp_path / "ckpt.pt"
-    first = train(xs, ys, epochs=3, checkpoint_path=ckpt, checkpoint_every=2, **kw)
+    run = {"checkpoint_path": ckpt, "progress": False}
+    first = train(xs, ys, _schedule(epochs=3, **kw), checkpoint_every=2, **run)
     assert ckpt.exists() and len(first.losses) == 3
-    resumed = train(xs, ys, epochs=6, checkpoint_path=ckpt, checkpoint_every=2, **kw)
+    resumed = train(xs, ys, _schedule(epochs=6, **kw), checkpoint_every=2, **run)
     assert resumed.losses == straight.losses
     _assert_same(resumed.net, straight.net)
     # finished: asking again for 6 epochs returns the same without training
-    again = train(xs, ys, epochs=6, checkpoint_path=ckpt, **kw)
+    again = train(xs, ys, _schedule(epochs=6, **kw), **run)
     assert again.losses == straight.losses
     _assert_same(again.net, straight.net)
     with pytest.raises(ConfigError, match="epochs"):
-        train(xs, ys, epochs=4, checkpoint_path=ckpt, **kw)
+        train(xs, ys, _schedule(epochs=4, **kw), **run)
     # another configuration refuses the checkpoint unless told not to resume
     other = {**kw, "lr": 2e-3}
     with pytest.raises(ConfigError, match="checkpoint_path"):
-        train(xs, ys, epochs=6, checkpoint_path=ckpt, **other)
-    fresh = train(xs, ys, epochs=1, checkpoint_path=ckpt, resume=False, **other)
+        train(xs, ys, _schedule(epochs=6, **other), **run)
+    fresh = train(xs, ys, _schedule(epochs=1, **other), resume=False, **run)
     assert len(fresh.losses) == 1
 
 
@@ -332,8 +352,8 @@ def test_resume_after_real_interruption(tmp_path, monkeypatch) -> None:
     import vfilc.learning.train as train_mod
 
     xs, ys = _sine_data()
-    kw = {"lr": 1e-3, "batch_size": 3, "window": 10, "seed": 4, "progress": False, **SMALL}
-    straight = train(xs, ys, epochs=6, **kw)
+    schedule = _schedule(epochs=6, lr=1e-3, batch_size=3, window=10, seed=4)
+    straight = train(xs, ys, schedule, progress=False)
     ckpt = tmp_path / "ckpt.pt"
     real = train_mod._epoch_batches
 
@@ -342,12 +362,13 @@ def test_resume_after_real_interruption(tmp_path, monkeypatch) -> None:
             raise KeyboardInterrupt
         return real(lengths, window, batch_size, seed, epoch, *rest)
 
+    run = {"checkpoint_path": ckpt, "checkpoint_every": 2, "progress": False}
     monkeypatch.setattr(train_mod, "_epoch_batches", dies_in_epoch_3)
     with pytest.raises(KeyboardInterrupt):
-        train(xs, ys, epochs=6, checkpoint_path=ckpt, checkpoint_every=2, **kw)
+        train(xs, ys, schedule, **run)
     monkeypatch.setattr(train_mod, "_epoch_batches", real)
     assert torch.load(ckpt, weights_only=True)["epoch"] == 2  # epoch 3 was lost
-    resumed = train(xs, ys, epochs=6, checkpoint_path=ckpt, checkpoint_every=2, **kw)
+    resumed = train(xs, ys, schedule, **run)
     assert resumed.losses == straight.losses
     _assert_same(resumed.net, straight.net)
 
@@ -357,7 +378,7 @@ def test_corrupt_checkpoint_names_file(tmp_path) -> None:
     ckpt = tmp_path / "broken_ckpt.pt"
     ckpt.write_bytes(b"garbage")
     with pytest.raises(ModelFileError, match="broken_ckpt.pt"):
-        train(xs, ys, epochs=1, checkpoint_path=ckpt, progress=False, **SMALL)
+        train(xs, ys, _schedule(), checkpoint_path=ckpt, progress=False)
 
 
 @pytest.mark.parametrize(
@@ -380,29 +401,41 @@ def test_corrupt_checkpoint_names_file(tmp_path) -> None:
     ],
 )
 def test_bad_arguments(kwargs: dict, name: str) -> None:
+    """A bad value is refused by name: by the schedule (its own values) or by train (what
+    only the data or the run decide: a window longer than the episodes, checkpoint_every)."""
     xs, ys = _sine_data(n_seq=2, T=12)
-    args = {"epochs": 1, "progress": False, **SMALL, **kwargs}
+    run = {k: v for k, v in kwargs.items() if k == "checkpoint_every"}
+    fields = {k: v for k, v in kwargs.items() if k not in run}
     with pytest.raises(ConfigError, match=name):
-        train(xs, ys, **args)
+        train(xs, ys, _schedule(**fields), progress=False, **run)
+
+
+def test_train_refuses_what_is_not_a_schedule() -> None:
+    xs, ys = _sine_data(n_seq=2, T=12)
+    with pytest.raises(ConfigError, match="schedule must be a TrainingSchedule, got dict"):
+        train(xs, ys, {"epochs": 1, **SMALL}, progress=False)
+    for bad in ({"progress": "yes"}, {"resume": 1}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            train(xs, ys, _schedule(), **{"progress": False, **bad})
 
 
 def test_bad_sequences() -> None:
     xs, ys = _sine_data(n_seq=2, T=12)
-    kw = {"epochs": 1, "progress": False, **SMALL}
+    schedule = _schedule()
     with pytest.raises(ConfigError, match=r"sequences_in\[1\]"):
-        train([xs[0], xs[1][:, :21]], ys, **kw)
+        train([xs[0], xs[1][:, :21]], ys, schedule, progress=False)
     with pytest.raises(ConfigError, match=r"sequences_out\[0\]"):
-        train(xs, [ys[0][:, :41], ys[1]], **kw)
+        train(xs, [ys[0][:, :41], ys[1]], schedule, progress=False)
     with pytest.raises(ConfigError, match="sequences_in"):
-        train([], ys, **kw)
+        train([], ys, schedule, progress=False)
     with pytest.raises(ConfigError, match="sequences_in"):
-        train(xs[:1], ys, **kw)
+        train(xs[:1], ys, schedule, progress=False)
     with pytest.raises(ConfigError, match=r"sequences_in\[0\]"):
-        train([xs[0][:5], xs[1]], ys, **kw)
+        train([xs[0][:5], xs[1]], ys, schedule, progress=False)
     bad = xs[0].copy()
     bad[3, 4] = np.nan
     with pytest.raises(ConfigError, match=r"sequences_in\[0\]"):
-        train([bad, xs[1]], ys, **kw)
+        train([bad, xs[1]], ys, schedule, progress=False)
 
 
 def test_windows_per_sequence_sets_the_epoch_size():
@@ -417,18 +450,19 @@ def test_windows_per_sequence_sets_the_epoch_size():
     starts = sorted((k, s) for b in anchored for k, s, _ in b)
     assert (0, 0) in starts and (1, 0) in starts and len(starts) == 4
     with pytest.raises(ConfigError, match="windows_per_sequence"):
-        train([np.zeros((20, 22))], [np.zeros((20, 42))], epochs=1, windows_per_sequence=2)
+        train([np.zeros((20, 22))], [np.zeros((20, 42))], _schedule(windows_per_sequence=2))
 
 
 def test_input_noise_is_seeded_and_changes_training() -> None:
     xs, ys = _sine_data()
-    kw = {"epochs": 2, "lr": 1e-3, "batch_size": 3, "window": 10, "progress": False, **SMALL}
-    a = train(xs, ys, seed=3, input_noise=0.2, anchored=True, windows_per_sequence=2, **kw)
-    b = train(xs, ys, seed=3, input_noise=0.2, anchored=True, windows_per_sequence=2, **kw)
-    c = train(xs, ys, seed=3, anchored=True, windows_per_sequence=2, **kw)
+    kw = {"epochs": 2, "lr": 1e-3, "batch_size": 3, "window": 10, "seed": 3}
+    each = {"anchored": True, "windows_per_sequence": 2, **kw}
+    a = train(xs, ys, _schedule(input_noise=0.2, **each), progress=False)
+    b = train(xs, ys, _schedule(input_noise=0.2, **each), progress=False)
+    c = train(xs, ys, _schedule(**each), progress=False)
     assert a.losses == b.losses and a.losses != c.losses
     with pytest.raises(ConfigError, match="input_noise"):
-        train(xs, ys, seed=3, input_noise=-1.0, **kw)
+        _schedule(input_noise=-1.0, **kw)
 
 
 def test_label_noise_shifts_whole_windows_and_is_seeded(monkeypatch) -> None:
@@ -442,22 +476,22 @@ def test_label_noise_shifts_whole_windows_and_is_seeded(monkeypatch) -> None:
         seen.append(x.detach().clone())
         return forward(self, x, state)
 
-    kw = {"epochs": 1, "lr": 1e-3, "batch_size": 3, "window": 10, "progress": False, **SMALL}
+    kw = {"epochs": 1, "lr": 1e-3, "batch_size": 3, "window": 10, "seed": 3}
     monkeypatch.setattr(model_mod.VFILCNet, "forward", spy)
-    a = train(xs, ys, seed=3, label_noise=0.3, windows_per_sequence=2, **kw)
+    a = train(xs, ys, _schedule(label_noise=0.3, windows_per_sequence=2, **kw), progress=False)
     labels = torch.cat([x[..., 0] for x in seen])
     seen.clear()
-    plain = train(xs, ys, seed=3, windows_per_sequence=2, **kw)
+    plain = train(xs, ys, _schedule(windows_per_sequence=2, **kw), progress=False)
     clean = torch.cat([x[..., 0] for x in seen])
     monkeypatch.undo()
     # each window's label is shifted by one draw, constant along the window
     shift = labels - clean
     assert torch.allclose(shift, shift[:, :1].expand_as(shift), atol=1e-6)
     assert shift[:, 0].std() > 0.05 and not torch.allclose(shift, torch.zeros_like(shift))
-    b = train(xs, ys, seed=3, label_noise=0.3, windows_per_sequence=2, **kw)
+    b = train(xs, ys, _schedule(label_noise=0.3, windows_per_sequence=2, **kw), progress=False)
     assert a.losses == b.losses and a.losses != plain.losses
     with pytest.raises(ConfigError, match="label_noise"):
-        train(xs, ys, seed=3, label_noise=-0.1, **kw)
+        _schedule(label_noise=-0.1, **kw)
 
 
 # ----------------------------------------------------------------------------- plateau stop
@@ -523,32 +557,36 @@ def test_plateau_rule_refuses_bad_parameters(kwargs: dict, name: str) -> None:
         PlateauStop(**kwargs)
 
 
-def _plateau_kw(**stop: float) -> dict:
-    from vfilc.learning.train import PlateauStop
-
-    # on this toy the loss levels off after 8 epochs: the rule, not min_epochs, decides
-    rule = PlateauStop(**{"patience": 2, "min_improvement": 0.2, "min_epochs": 4, **stop})
-    return {"lr": 1e-2, "batch_size": 2, "window": 10, "seed": 5, "stop": rule, **SMALL}
+def _plateau(**stop: float) -> dict:
+    """Schedule fields of the toy with the plateau rule (patience 2, 20 %, no final epochs
+    unless given).  On this toy the loss levels off after 8 epochs: the rule decides, not
+    the 2 * patience = 4 epochs it needs before it can judge at all."""
+    rule = {"patience": 2, "min_improvement": 0.2, "final_epochs": 0, "final_lr_factor": 0.1}
+    toy = {"lr": 1e-2, "batch_size": 2, "window": 10, "seed": 5, "plateau_stop": True}
+    return {**toy, **rule, **stop}
 
 
 def test_plateau_stop_ends_training_where_the_rule_says() -> None:
     xs, ys = _sine_data()
-    kw = _plateau_kw(final_epochs=2, final_lr_factor=0.1)
-    res = train(xs, ys, epochs=60, progress=False, **kw)
+    kw = _plateau(final_epochs=2, final_lr_factor=0.1)
+    schedule = _schedule(epochs=60, **kw)
+    res = train(xs, ys, schedule, progress=False)
     turn = len(res.losses) - 2
     assert 4 < turn < 58 and res.losses[-1] < 0.5 * res.losses[0]
-    rule = kw["stop"]
+    rule = schedule.stop
     assert rule.levelled_off(res.losses[:turn])
     assert not any(rule.levelled_off(res.losses[:n]) for n in range(turn))
     assert res.lr_scales == [1.0] * turn + [0.1, 0.1]
     # the same epochs without the rule: the same losses up to the turn, then other ones
-    free = train(xs, ys, epochs=turn + 2, progress=False, **{**kw, "stop": None})
+    free = train(
+        xs, ys, _schedule(epochs=turn + 2, **{**kw, "plateau_stop": False}), progress=False
+    )
     assert free.losses[:turn] == res.losses[:turn] and free.losses[turn:] != res.losses[turn:]
     assert free.lr_scales == [1.0] * (turn + 2)
     with pytest.raises(ConfigError, match="epochs"):
-        train(xs, ys, epochs=2, progress=False, **kw)  # no room for the two final epochs
-    with pytest.raises(ConfigError, match="stop"):
-        train(xs, ys, epochs=6, progress=False, **{**kw, "stop": {"patience": 2}})
+        _schedule(epochs=2, **kw)  # no room for the two final epochs
+    with pytest.raises(ConfigError, match="schedule"):
+        train(xs, ys, {"epochs": 6, **kw}, progress=False)
 
 
 @pytest.mark.parametrize("dies", [-1, 1], ids=["before the turn", "after the turn"])
@@ -556,8 +594,9 @@ def test_plateau_stop_resumes_to_the_same_epoch_and_weights(tmp_path, monkeypatc
     import vfilc.learning.train as train_mod
 
     xs, ys = _sine_data()
-    kw = {**_plateau_kw(final_epochs=2), "progress": False}
-    straight = train(xs, ys, epochs=60, **kw)
+    kw = _plateau(final_epochs=2)
+    schedule = _schedule(epochs=60, **kw)
+    straight = train(xs, ys, schedule, progress=False)
     turn = len(straight.losses) - 2
     ckpt = tmp_path / "ckpt.pt"
     real = train_mod._epoch_batches
@@ -567,31 +606,32 @@ def test_plateau_stop_resumes_to_the_same_epoch_and_weights(tmp_path, monkeypatc
             raise KeyboardInterrupt
         return real(lengths, window, batch_size, seed, epoch, *rest)
 
+    run = {"checkpoint_path": ckpt, "progress": False}
     monkeypatch.setattr(train_mod, "_epoch_batches", dies_near_the_turn)
     with pytest.raises(KeyboardInterrupt):
-        train(xs, ys, epochs=60, checkpoint_path=ckpt, checkpoint_every=1, **kw)
+        train(xs, ys, schedule, checkpoint_every=1, **run)
     monkeypatch.setattr(train_mod, "_epoch_batches", real)
     assert torch.load(ckpt, weights_only=True)["epoch"] == turn + dies
-    resumed = train(xs, ys, epochs=60, checkpoint_path=ckpt, checkpoint_every=1, **kw)
+    resumed = train(xs, ys, schedule, checkpoint_every=1, **run)
     assert resumed.losses == straight.losses and resumed.lr_scales == straight.lr_scales
     _assert_same(resumed.net, straight.net)
     assert torch.load(ckpt, weights_only=True)["epoch"] == turn + 2  # saved where it stopped
     # a finished run is returned as it is, also under a larger cap
-    again = train(xs, ys, epochs=80, checkpoint_path=ckpt, **kw)
+    again = train(xs, ys, _schedule(epochs=80, **kw), **run)
     assert again.losses == straight.losses
     _assert_same(again.net, straight.net)
     # a plan that differs on the epochs already run is refused, naming what to change
     with pytest.raises(ConfigError, match="stop"):
-        train(xs, ys, epochs=60, checkpoint_path=ckpt, **{**kw, "stop": None})
+        train(xs, ys, _schedule(epochs=60, **{**kw, "plateau_stop": False}), **run)
     with pytest.raises(ConfigError, match="stop"):
-        train(xs, ys, epochs=60, checkpoint_path=ckpt, **_plateau_kw(final_epochs=1))
+        train(xs, ys, _schedule(epochs=60, **_plateau(final_epochs=1)), **run)
 
 
 def test_plateau_stop_at_the_cap_refuses_a_larger_cap(tmp_path) -> None:
     xs, ys = _sine_data()
-    kw = {**_plateau_kw(final_epochs=2), "progress": False}
-    ckpt = tmp_path / "ckpt.pt"
-    capped = train(xs, ys, epochs=6, checkpoint_path=ckpt, **kw)  # turns at 4, by the cap
+    kw = _plateau(final_epochs=2)
+    run = {"checkpoint_path": tmp_path / "ckpt.pt", "progress": False}
+    capped = train(xs, ys, _schedule(epochs=6, **kw), **run)  # turns at 4, by the cap
     assert capped.lr_scales == [1.0] * 4 + [0.1, 0.1]
     with pytest.raises(ConfigError, match="epochs=8"):
-        train(xs, ys, epochs=8, checkpoint_path=ckpt, **kw)
+        train(xs, ys, _schedule(epochs=8, **kw), **run)

@@ -21,7 +21,6 @@ from vfilc.core.config import ConfigError, check_positive_int, check_seed
 from vfilc.learning.model import (
     CHECKPOINT_FORMAT,
     DEFAULT_HIDDEN,
-    DEFAULT_NUM_LAYERS,
     FILE_VERSION,
     INPUT_NAMES,
     N_INPUTS,
@@ -55,7 +54,7 @@ class PlateauStop:
 
     Training then runs ``final_epochs`` more epochs at ``final_lr_factor`` times the learning
     rate and stops (with ``final_epochs=0`` it stops at once).  If the loss has not levelled
-    off by ``epochs - final_epochs`` (``epochs`` being the cap passed to :func:`train`), the
+    off by ``epochs - final_epochs`` (``epochs`` being the schedule's cap), the
     lower rate starts there, so that every run ends on its low-rate epochs: at the full rate
     the last epoch's weights are one noisy draw of many, and a model's free-running behaviour
     changed from one such epoch to the next.
@@ -130,6 +129,9 @@ class TrainingSchedule:
     free; and at most ``epochs`` epochs, fewer where the loss levels off (:class:`PlateauStop`:
     ``patience``, ``min_improvement``), ending on ``final_epochs`` epochs at ``final_lr_factor``
     times the rate.  The ``paper`` profile runs the paper's schedule to its end.
+
+    It is the one description of how a model trains: :func:`train` takes it whole, and the
+    model store of :mod:`vfilc.learning.training` keys on its fields.
     """
 
     epochs: int  #: the most epochs a model trains
@@ -222,15 +224,6 @@ def _check_sequences(seqs: object, dim: int, name: str) -> list[np.ndarray]:
     return out
 
 
-def _check_lr(value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"lr must be a positive finite number, got {value!r}")
-    lr = float(value)
-    if not math.isfinite(lr) or lr <= 0.0:
-        raise ConfigError(f"lr must be a positive finite number, got {value!r}")
-    return lr
-
-
 def _fingerprint(xs: list[np.ndarray], ys: list[np.ndarray]) -> str:
     h = hashlib.sha256()
     for a in (*xs, *ys):
@@ -293,26 +286,14 @@ def _make_batch(
 def train(
     sequences_in: Sequence[np.ndarray],
     sequences_out: Sequence[np.ndarray],
+    schedule: TrainingSchedule,
     *,
-    epochs: int,
-    lr: float = 1e-4,
-    batch_size: int = 20,
-    window: int | None = None,
-    windows_per_sequence: int | None = None,
-    anchored: bool = False,
-    input_noise: float = 0.0,
-    label_noise: float = 0.0,
-    stop: PlateauStop | None = None,
-    seed: int = 0,
-    num_layers: int = DEFAULT_NUM_LAYERS,
-    hidden: int = DEFAULT_HIDDEN,
     checkpoint_path: str | os.PathLike[str] | None = None,
     checkpoint_every: int = 10,
     progress: bool = True,
     resume: bool = True,
-    device: str | torch.device = "cpu",
 ) -> TrainResult:
-    """Train the paper's model on demonstration episodes (Adam, MSE, lr 1e-4, batch 20).
+    """Train the paper's model on demonstration episodes as ``schedule`` says (Adam, MSE).
 
     ``sequences_in[k]`` is ``(T_k, 22)`` and ``sequences_out[k]`` is ``(T_k, 42)``, sampled at
     the same model steps (one resampled, offset episode each).  Teacher forcing predicts
@@ -320,20 +301,25 @@ def train(
     gives ``T_k - 1`` training pairs.  The loss is the MSE on standardised outputs; the
     normalisers are fitted on all given steps.
 
-    ``window`` (model steps): if set, every epoch cuts ``ceil((T_k - 1) / window)`` random
-    windows of that length from each episode (each starting from a zero LSTM state), or
-    ``windows_per_sequence`` of them if that is given; with ``anchored`` the first window of
-    every episode starts at its first step, so that the model learns to begin a task from
-    rest with a fresh state, as it must in an autonomous run.  Without ``window`` each
-    episode is used whole (unequal lengths are padded and masked).  ``input_noise`` adds
-    Gaussian noise of that standard deviation to the standardised follower inputs (not the
-    label), so that the model cannot simply copy its input forward.  ``label_noise`` (Hz)
-    shifts the label of each training window by one Gaussian draw of that standard
-    deviation, so that the model's answer to the label varies smoothly and beyond the
-    demonstrated frequencies stays near what it learned at the nearest ones.
+    ``schedule`` (a :class:`TrainingSchedule`, which checked its own values) is the whole
+    description of the training: network size (``hidden``, ``num_layers``), ``lr``,
+    ``batch_size``, ``seed``, ``device`` and the following.  ``window`` (model steps): if
+    set, every epoch cuts ``ceil((T_k - 1) / window)`` random windows of that length from
+    each episode (each starting from a zero LSTM state), or ``windows_per_sequence`` of them
+    if that is given; with ``anchored`` the first window of every episode starts at its first
+    step, so that the model learns to begin a task from rest with a fresh state, as it must
+    in an autonomous run.  Without ``window`` each episode is used whole (unequal lengths are
+    padded and masked); ``window`` may not exceed the shortest episode's ``T_k - 1`` pairs
+    (:func:`vfilc.learning.training.fit` shortens it to that).  ``input_noise`` adds Gaussian
+    noise of that standard deviation to the standardised follower inputs (not the label), so
+    that the model cannot simply copy its input forward.  ``label_noise`` (Hz) shifts the
+    label of each training window by one Gaussian draw of that standard deviation, so that
+    the model's answer to the label varies smoothly and beyond the demonstrated frequencies
+    stays near what it learned at the nearest ones.
 
-    ``epochs`` is the most epochs run; with ``stop`` (a :class:`PlateauStop`) training turns
-    to a lower learning rate once the loss has levelled off and ends a few epochs later.
+    ``epochs`` is the most epochs run; with ``plateau_stop`` (the schedule's ``stop``, a
+    :class:`PlateauStop`) training turns to a lower learning rate once the loss has levelled
+    off and ends a few epochs later.
 
     Reproducibility: weights are initialised under ``torch.manual_seed(seed)`` (the caller's
     global torch RNG is left untouched) and the windows and order of epoch ``e`` come from
@@ -352,12 +338,23 @@ def train(
     ``device`` is where the network and the batches live while training (``"cpu"``,
     ``"cuda"``); the returned network is on the CPU either way, ready to save or to step.
     """
-    epochs = check_positive_int(epochs, "epochs")
-    batch_size = check_positive_int(batch_size, "batch_size")
-    lr = _check_lr(lr)
-    seed = check_seed(seed)
-    num_layers = check_positive_int(num_layers, "num_layers")
-    hidden = check_positive_int(hidden, "hidden")
+    if not isinstance(schedule, TrainingSchedule):
+        raise ConfigError(f"schedule must be a TrainingSchedule, got {type(schedule).__name__}")
+    # the schedule has checked its values; taken here as the plain types the checkpoint's
+    # key has always held (int, float, bool), so that older checkpoints still resume
+    epochs = int(schedule.epochs)
+    batch_size = int(schedule.batch_size)
+    lr = float(schedule.lr)
+    seed = int(schedule.seed)
+    num_layers = int(schedule.num_layers)
+    hidden = int(schedule.hidden)
+    anchored = bool(schedule.anchored)
+    input_noise, label_noise = schedule.input_noise, schedule.label_noise
+    stop = schedule.stop
+    window = None if schedule.window is None else int(schedule.window)
+    windows_per_sequence = (
+        None if schedule.windows_per_sequence is None else int(schedule.windows_per_sequence)
+    )
     checkpoint_every = check_positive_int(checkpoint_every, "checkpoint_every")
     xs_raw = _check_sequences(sequences_in, N_INPUTS, "sequences_in")
     ys_raw = _check_sequences(sequences_out, N_OUTPUTS, "sequences_out")
@@ -372,48 +369,23 @@ def train(
                 f"{a.shape[0]} vs {b.shape[0]}"
             )
     lengths = [a.shape[0] - 1 for a in xs_raw]
-    if windows_per_sequence is not None:
-        windows_per_sequence = check_positive_int(windows_per_sequence, "windows_per_sequence")
-        if window is None:
-            raise ConfigError("windows_per_sequence needs a window")
-    if window is not None:
-        window = check_positive_int(window, "window")
-        if window > min(lengths):
-            raise ConfigError(
-                f"window must be <= the shortest episode's {min(lengths)} training pairs "
-                f"(T - 1), got {window}"
-            )
+    if windows_per_sequence is not None and window is None:
+        raise ConfigError("windows_per_sequence needs a window")
+    if window is not None and window > min(lengths):
+        raise ConfigError(
+            f"window must be <= the shortest episode's {min(lengths)} training pairs "
+            f"(T - 1), got {window}"
+        )
     if not isinstance(progress, bool):
         raise ConfigError(f"progress must be True or False, got {progress!r}")
     if not isinstance(resume, bool):
         raise ConfigError(f"resume must be True or False, got {resume!r}")
-    if not isinstance(anchored, bool):
-        raise ConfigError(f"anchored must be True or False, got {anchored!r}")
-    try:
-        device = torch.device(device)
-    except (RuntimeError, TypeError) as exc:
-        raise ConfigError(f"device must be a torch device such as 'cpu' or 'cuda': {exc}") from exc
+    device = torch.device(schedule.device)
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ConfigError(f"device {str(device)!r}: torch sees no GPU")
-    if stop is not None and not isinstance(stop, PlateauStop):
-        raise ConfigError(f"stop must be a PlateauStop or None, got {type(stop).__name__}")
-    if stop is not None and stop.final_epochs >= epochs:
-        raise ConfigError(
-            f"epochs={epochs} must exceed stop.final_epochs={stop.final_epochs} (the epochs at "
-            f"the lower rate)"
-        )
 
     def lr_scale(history: list[float]) -> float | None:
         return 1.0 if stop is None else stop.lr_scale(history, epochs)
-
-    for name, value in (("input_noise", input_noise), ("label_noise", label_noise)):
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, numbers.Real)
-            or not math.isfinite(float(value))
-            or value < 0
-        ):
-            raise ConfigError(f"{name} must be a number >= 0, got {value!r}")
 
     in_norm = Normalizer().fit(np.concatenate(xs_raw), floor=std_floors(INPUT_NAMES))
     out_norm = Normalizer().fit(np.concatenate(ys_raw), floor=std_floors(OUTPUT_NAMES))
@@ -432,7 +404,7 @@ def train(
         "batch_size": batch_size,
         "window": window,
         "windows_per_sequence": windows_per_sequence,
-        "anchored": bool(anchored),
+        "anchored": anchored,
         "input_noise": float(input_noise),
         "label_noise": float(label_noise),
         "seed": seed,

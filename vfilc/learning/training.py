@@ -169,37 +169,21 @@ def fit(
     checkpoint_path: Path | None = None,
     progress: bool = True,
 ) -> TrainResult:
-    """Train one model on ``(ins, outs)`` with ``schedule``: the one place a schedule meets
-    :func:`vfilc.learning.train.train`.  Windows longer than the shortest sequence are shortened to
-    it; on the CPU torch runs on one thread, so the weights are bit-for-bit the same
-    wherever it runs."""
+    """Train one model on ``(ins, outs)`` with ``schedule`` (:func:`vfilc.learning.train.train`)
+    as the stages do: windows longer than the shortest sequence are shortened to it; on the
+    CPU torch runs on one thread, so the weights are bit-for-bit the same wherever it runs."""
     determinism.check()
-    window = schedule.window
-    if window is not None:
-        window = min(window, min(len(a) for a in ins) - 1)
+    if not isinstance(schedule, TrainingSchedule):
+        raise ConfigError(f"schedule must be a TrainingSchedule, got {type(schedule).__name__}")
+    if schedule.window is not None:
+        # at least 1: a sequence too short for any window is train's to refuse, by name
+        window = max(1, min(schedule.window, min(len(a) for a in ins) - 1))
+        schedule = dataclasses.replace(schedule, window=window)
     threads = torch.get_num_threads()
     if schedule.device == "cpu":
         torch.set_num_threads(1)
     try:
-        return train(
-            ins,
-            outs,
-            epochs=schedule.epochs,
-            lr=schedule.lr,
-            batch_size=schedule.batch_size,
-            window=window,
-            windows_per_sequence=schedule.windows_per_sequence,
-            anchored=schedule.anchored,
-            input_noise=schedule.input_noise,
-            label_noise=schedule.label_noise,
-            stop=schedule.stop,
-            seed=schedule.seed,
-            num_layers=schedule.num_layers,
-            hidden=schedule.hidden,
-            checkpoint_path=checkpoint_path,
-            progress=progress,
-            device=schedule.device,
-        )
+        return train(ins, outs, schedule, checkpoint_path=checkpoint_path, progress=progress)
     finally:
         torch.set_num_threads(threads)
 
