@@ -29,6 +29,10 @@ latex:
     targetname: vfilc-book.tex
 
 sphinx:
+  # vfilc.book.sphinxext: MathJax and every other script loaded once per page, and alt text
+  # (the caption's first sentence) for every figure
+  extra_extensions:
+    - vfilc.book.sphinxext
   config:
     # Markdown that code cells print (tables, $K_p$) is MyST, as the text cells are;
     # myst-nb's default would render it as CommonMark and leave pipes and dollars.
@@ -39,7 +43,7 @@ sphinx:
     bibtex_reference_style: author_year
     nitpicky: true
     html_show_copyright: false
-    html_static_path: ["_static"]
-    # MathJax is served from the book itself (copied in by vfilc.book.reproduce), so
-    # the formulas render offline too.
+    # html_static_path is _static, which Jupyter Book adds itself (naming it here too listed
+    # every file twice). MathJax is served from the book itself (copied into _static/mathjax
+    # by vfilc.book.reproduce), so the formulas render offline too; mathjax_path loads it once.
     mathjax_path: mathjax/tex-mml-chtml.js

@@ -165,3 +165,101 @@ def test_the_glossary_defines_every_failure_the_code_can_report():
     failures |= {"not_measurable", REFERENCE_FAILURE}  # run_iteration's and run_ilc's own
     assert failures <= terms, failures - terms  # "unstable: <why>" is listed as unstable
     assert {"attempt", "iteration", "trial", "retry cap", "vfilc", "non_vfil", "profile"} <= terms
+
+
+# --- clean pages: the Sphinx extension and the shown tables --------------------------------
+
+
+def test_vendored_mathjax_is_not_loaded_as_plain_scripts():
+    from types import SimpleNamespace
+
+    from vfilc.book.sphinxext import drop_vendored_mathjax
+
+    config = SimpleNamespace(
+        html_js_files=["mathjax/tex-mml-chtml.js", ("mathjax/input/tex/extensions/ams.js", {}),
+                       "custom.js", ("other.js", {"defer": "defer"})]
+    )  # fmt: skip
+    drop_vendored_mathjax(None, config)
+    assert config.html_js_files == ["custom.js", ("other.js", {"defer": "defer"})]
+
+
+def test_each_script_is_kept_once_per_page():
+    from sphinx.builders.html._assets import _JavaScript
+
+    from vfilc.book.sphinxext import unique_scripts
+
+    thebe = 'const THEBE_JS_URL = "x"'
+    # Sphinx 7.4 registers an inline script added after its builder started twice: as None and ''
+    files = [_JavaScript("_static/a.js"), _JavaScript(None, body=thebe),
+             _JavaScript("", body=thebe), _JavaScript("_static/a.js"),
+             _JavaScript("_static/a.js", defer="defer"),
+             _JavaScript(None, body="let b = 1")]  # fmt: skip
+    context = {"script_files": files}
+    unique_scripts(None, "page", "page.html", context, None)
+    kept = [(str(js.filename or ""), js.attributes) for js in context["script_files"]]
+    assert kept == [("_static/a.js", {}), ("", {"body": thebe}),
+                    ("_static/a.js", {"defer": "defer"}), ("", {"body": "let b = 1"})]  # fmt: skip
+
+
+def test_alt_text_is_the_captions_first_sentence():
+    from docutils import nodes
+
+    from vfilc.book.sphinxext import caption_alt, figure_alt_text
+
+    assert caption_alt("The stand-in plant. Left: its response") == "The stand-in plant"
+    assert caption_alt("Errors (cf. the paper's Fig. 11) per\n iteration; mean.") == (
+        "Errors (cf. the paper's Fig. 11) per iteration"
+    )
+    assert caption_alt("Frequency at 0.6 Hz and 1.4 Hz") == "Frequency at 0.6 Hz and 1.4 Hz"
+    assert caption_alt("The envelope (grey; stall torque) and ticks. Right: x") == (
+        "The envelope (grey; stall torque) and ticks"
+    )
+    assert len(caption_alt("word " * 100)) <= 200
+    doc = nodes.section()
+    cap = nodes.caption("", "Loss per epoch. No counterpart in the paper.")
+    glued = nodes.figure("", nodes.image(uri="_images/abc.png"), cap)
+    given = nodes.figure("", nodes.image(uri="b.png", alt="The diagram"), nodes.caption("", "Fig"))
+    bare = nodes.figure("", nodes.image(uri="c.png"))
+    doc += [glued, given, bare]
+    figure_alt_text(None, doc, "page")
+    assert [im.get("alt") for im in doc.findall(nodes.image)] == [
+        "Loss per epoch", "The diagram", None
+    ]  # fmt: skip
+
+
+def test_shown_tables_have_no_row_numbers_nan_or_truncation():
+    import numpy as np
+    import pandas as pd
+
+    from vfilc.book.tables import fmt_value, show_table, table_frame
+
+    assert [fmt_value(v) for v in (np.nan, None, -118.956, 1.401, 0.34567, 2.0, np.int64(7),
+                                   True, "h10cm", 0.000123, 123456.7)] == [
+        "n/a", "n/a", "-119", "1.401", "0.3457", "2", "7", "True", "h10cm", "0.000123", "123457"
+    ]  # fmt: skip
+    assert fmt_value(1.23456, digits=3) == "1.23"
+    df = pd.DataFrame({"f_cmd": [0.6, 1.4], "error": [np.nan, 0.31]}, index=[9, 21])
+    assert list(table_frame(df).columns) == ["f_cmd", "error"]  # row numbers dropped
+    html = show_table(df)._repr_html_()
+    assert ">9<" not in html and ">21<" not in html and "NaN" not in html and ">n/a<" in html
+    grouped = pd.DataFrame({"task": ["a", "a", "b"], "n": [1, 2, 3]}).groupby("task").n.sum()
+    assert list(table_frame(grouped).columns) == ["task", "n"]  # a groupby's keys are kept
+    labelled = pd.DataFrame({"ours": [10, 2]}, index=["epochs", "layers"])
+    assert table_frame(labelled).iloc[:, 0].tolist() == ["epochs", "layers"]
+    long = pd.DataFrame({"x": np.arange(108.0) / 7})
+    html = show_table(long, fold=30)._repr_html_()
+    assert html.count("<tr>") == 109 and "108 rows, 1 columns" in html and "<details>" in html
+    assert "rows ×" not in html and "…" not in html
+    assert "n/a" in repr(show_table(df))
+
+
+def test_a_chapter_names_the_files_it_writes_without_the_machines_paths(tmp_path, monkeypatch):
+    from vfilc.book.tables import shown_path
+    from vfilc.core import config
+
+    assert shown_path(config.ROOT / "data" / "results" / "ilc_toy.csv") == (
+        "data/results/ilc_toy.csv"
+    )
+    monkeypatch.setattr(config, "DATA_DIR", tmp_path / "data")
+    assert shown_path(tmp_path / "data" / "results" / "a.csv") == "$VFILC_DATA/results/a.csv"
+    assert shown_path(tmp_path / "elsewhere" / "b.csv") == "b.csv"

@@ -55,6 +55,18 @@ def test_ilc_chapter_executes_with_ci_profile(tmp_path, monkeypatch):
 
     assert figure_problems(nb) == []  # each figure numbered and captioned in the book
     assert stderr_outputs(nb) == []  # no progress bar or warning in the chapter
+    texts = [
+        "".join(text) if isinstance(text, list) else str(text)
+        for c in nb["cells"]
+        if c["cell_type"] == "code"
+        for o in c.get("outputs", [])
+        for text in [o.get("text", "")] + [v for k, v in o.get("data", {}).items()
+                                          if k.startswith("text/")]
+    ]  # fmt: skip
+    shown = "\n".join(texts)
+    assert "$VFILC_DATA/results/ilc_toy.csv" in shown  # where the table went, as a reader reads it
+    assert str(tmp_path) not in shown and str(ROOT) not in shown  # no path of this machine
+    assert "NaN" not in shown and "rows ×" not in shown
     table = (tmp_path / "data" / "results" / "ilc_toy.csv").read_text().splitlines()
     header = table[0].split(",")
     for col in (

@@ -211,6 +211,99 @@ def test_rendering_problems_finds_raw_tables_and_math_but_not_code(tmp_path):
     assert "smart.html: a raw Markdown table" in problems[2]
 
 
+# --- the built book shows no leftovers of the notebooks or the build -----------------------
+
+_CLEAN_PAGE = """<html><head>
+<script src="../_static/doctools.js?v=1"></script>
+<script>const THEBE_JS_URL = "x"</script>
+<script defer="defer" src="../_static/mathjax/tex-mml-chtml.js?v=2"></script>
+</head><body>
+<div class="cell tag_hide-input docutils container"><div class="cell_input"><pre>x = 1</pre></div>
+<div class="cell_output docutils container"><div class="output text_html">
+<table class="dataframe"><tr><td>n/a</td><td>0.346</td></tr></table></div>
+<div class="output stream highlight-myst-ansi"><pre>demo.csv: 7501 rows x 40 columns</pre></div>
+</div></div>
+<p>Our numbers lie in data/results/ilc_toy.csv; a nanometre is no problem, nor is code:</p>
+<pre>df.fillna(np.nan)</pre><span class="math">\\(nan\\)</span>
+</body></html>"""
+
+
+def _page(tmp_path: Path, name: str, html: str) -> None:
+    (tmp_path / name).write_text(html)
+
+
+def test_page_problems_passes_a_clean_page(tmp_path):
+    _page(tmp_path, "ok.html", _CLEAN_PAGE)
+    assert reproduce.page_problems(tmp_path, ["/build/repo"]) == []
+
+
+@pytest.mark.parametrize(
+    "bad, words",
+    [
+        ('<script src="../_static/a.js?v=1"></script>', "script ../_static/a.js is loaded 2"),
+        ('<script>const THEBE_JS_URL = "x"</script>', "inline script 'const THEBE_JS_URL"),
+        (
+            '<script src="../_static/mathjax/input/tex/extensions/ams.js"></script>',
+            "MathJax is loaded by 2 scripts",
+        ),
+        ("<pre>written to /build/repo/data/results/ilc_toy.csv</pre>", "a path of the build"),
+        ('<img alt="x" src="file:///build/repo/book/a.png">', "a path of the build"),
+        (
+            '<div class="cell tag_injected-parameters docutils container"><pre>x</pre></div>',
+            "a parameters cell is shown (tag_injected-parameters)",
+        ),
+        ('<div class="cell tag_parameters container"></div>', "a parameters cell is shown"),
+        (
+            '<div class="cell docutils container"><pre><span class="c1"># Parameters</span>\n'
+            '<span class="n">profile</span> = "ci"</pre></div>',
+            "'# Parameters' cell is shown",
+        ),
+        ('<div class="cell_output"><pre>speed  NaN  0.3</pre></div>', "NaN in an output"),
+        ('<div class="cell_output"><td>NaN</td></div>', "NaN in an output"),
+        ("<p>the error is nan Hz</p>", "NaN in the text"),
+        ('<div class="cell_output"><p>108 rows × 7 columns</p></div>', "a truncated table"),
+    ],
+)
+def test_page_problems_finds_each_leftover(tmp_path, bad, words):
+    """Each check can fail: the clean page with one bad thing added."""
+    extra = "<script src='../_static/a.js?v=2'></script>" if "a.js is" in words else ""
+    html = _CLEAN_PAGE.replace("</body>", extra + bad + "</body>")
+    _page(tmp_path, "bad.html", html)
+    problems = reproduce.page_problems(tmp_path, ["/build/repo"])
+    assert len(problems) == 1 and words in problems[0], problems
+    assert problems[0].startswith("bad.html: ")
+
+
+def test_page_problems_looks_for_the_repository_and_data_folder_by_default(tmp_path):
+    _page(tmp_path, "p.html", f"<p>see {reproduce.ROOT / 'data' / 'x.csv'}</p>")
+    (tmp_path / "_static").mkdir()
+    _page(tmp_path / "_static", "s.html", f"<p>{reproduce.ROOT}</p>")  # not a page
+    problems = reproduce.page_problems(tmp_path)
+    assert len(problems) == 1 and "p.html: a path of the build machine" in problems[0]
+
+
+def test_parameter_cells_are_removed_from_the_executed_chapter():
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [
+        nbformat.v4.new_code_cell('profile = "full"', metadata={"tags": ["parameters"]}),
+        nbformat.v4.new_code_cell('# Parameters\nprofile = "ci"\n',
+                                  metadata={"tags": ["injected-parameters"]}),
+        nbformat.v4.new_code_cell("x = 1", metadata={"tags": ["hide-input"]}),
+        nbformat.v4.new_markdown_cell("text"),
+    ]  # fmt: skip
+    nb = nbformat.from_dict(nb)
+    assert reproduce.remove_parameter_cells(nb) == 2
+    tags = [c.metadata.get("tags", []) for c in nb.cells]
+    assert tags == [["parameters", "remove-cell"], ["injected-parameters", "remove-cell"],
+                    ["hide-input"], []]  # fmt: skip
+    assert reproduce.remove_parameter_cells(nb) == 0  # once
+    # the source notebooks keep their parameters cell as papermill needs it
+    for src in reproduce.source_notebooks():
+        cells = nbformat.read(src, as_version=4).cells
+        params = [c for c in cells if "parameters" in c.metadata.get("tags", [])]
+        assert len(params) == 1 and "remove-cell" not in params[0].metadata["tags"]
+
+
 def _executed_chapter(tmp_path: Path) -> Path:
     """A small chapter executed for real: printed Markdown (a table, math), stderr, a figure."""
     import papermill as pm
@@ -281,6 +374,9 @@ def test_printed_markdown_renders_as_myst_and_figures_get_numbered_captions(tmp_
     assert "<table" in page and "stderr-marker" not in page
     assert 'class="caption-number">Fig. 1' in page and "A line of slope 2.0" in page
     assert page.count("<img") == 1  # shown once, in its numbered place
+    assert 'alt="A line of slope 2.0"' in page  # the caption's first sentence, not the file
+    # each script once (thebe's and togglebutton's inline ones too), no path of this machine
+    assert reproduce.page_problems(html, [ROOT, tmp_path]) == []
     # the check can fail: with myst-nb's default the same page shows pipes and dollars
     plain = _book_with(
         tmp_path / "commonmark",

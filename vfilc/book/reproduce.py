@@ -11,7 +11,9 @@ any chapter starts.  ``book`` builds the Jupyter Book from the executed
 chapters, refusing to start if one is missing or shows a video whose file is
 missing or is not a playable H.264 MP4, turning every Sphinx warning (broken
 reference, missing figure) into an error, and failing if a page shows Markdown
-that was not rendered or a ``<video>`` that does not play.
+that was not rendered, a ``<video>`` that does not play, or a leftover of the notebooks
+(:func:`page_problems`: a script loaded twice, a path of the build machine, a parameters
+cell, a ``NaN`` or a truncated table).
 """
 
 from __future__ import annotations
@@ -25,7 +27,6 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from html.parser import HTMLParser
 from pathlib import Path
 
 from vfilc.book.notebook import (
@@ -34,6 +35,7 @@ from vfilc.book.notebook import (
     parameters_markdown,
     parameters_text,
 )
+from vfilc.book.pages import PARAMETER_TAGS, page_problems, rendering_problems
 from vfilc.core.config import (
     DATA_DIR,
     ROOT,
@@ -45,18 +47,37 @@ from vfilc.core.config import (
 from vfilc.core.parallel import check_address
 
 __all__ = [
+    "NOTEBOOKS",
+    "BOOK",
+    "CHAPTERS",
+    "KERNEL",
     "source_notebooks",
     "chapter_parameters",
     "run_notebook",
-    "rendering_problems",
+    "PARAMETER_TAGS",
+    "remove_parameter_cells",
+    "write_headline_include",
     "build_book",
+    "README",
     "write_readme_parameters",
+    "readme_parameters",
+    "results_markdown",
+    "write_readme_results",
+    "check_readme_results",
+    "readme_results_problems",
     "main",
 ]
 
+
 NOTEBOOKS = ROOT / "notebooks"
+
+
 BOOK = ROOT / "book"
+
+
 CHAPTERS = BOOK / "chapters"
+
+
 KERNEL = "vfilc"
 
 
@@ -166,6 +187,10 @@ def run_notebook(
             + "\n  ".join(problems)
             + f"\nThe executed notebook is {failed}"
         )
+    if remove_parameter_cells(executed):  # the book shows no parameters cell
+        import nbformat
+
+        nbformat.write(nbformat.from_dict(executed), str(partial))
     os.replace(partial, target)
     # a failed run's notebook, kept for its traceback, is stale once the chapter has run
     (out_dir / f".{source.stem}.failed.ipynb").unlink(missing_ok=True)
@@ -174,6 +199,22 @@ def run_notebook(
     shown = target.relative_to(ROOT) if target.is_relative_to(ROOT) else target
     print(f"   {source.name} done in {seconds:.1f} s -> {shown}", flush=True)
     return target
+
+
+def remove_parameter_cells(nb: dict) -> int:
+    """Tag an executed notebook's parameters cells (its own and papermill's injected one)
+    ``remove-cell``, so that the book does not show them; return how many were newly tagged.
+
+    The source notebook keeps its ``parameters`` cell as it is: only the executed chapter
+    that the book renders is changed.
+    """
+    n = 0
+    for cell in nb.get("cells", []):
+        tags = cell.setdefault("metadata", {}).setdefault("tags", [])
+        if any(t in tags for t in PARAMETER_TAGS) and "remove-cell" not in tags:
+            tags.append("remove-cell")
+            n += 1
+    return n
 
 
 def _toc_chapters() -> list[str]:
@@ -215,63 +256,6 @@ def _vendor_mathjax() -> None:
     shutil.copy2(src / "tex-mml-chtml.js", dst / "tex-mml-chtml.js")
     for sub in ("output/chtml", "input/tex/extensions"):
         shutil.copytree(src / sub, dst / sub, dirs_exist_ok=True)
-
-
-# a table's rule row, "|---|", also as Sphinx's smart quotes leave it: "|—|"
-_RAW_TABLE = re.compile(r"\|\s*:?(?:-{3,}|[\u2013\u2014][-\u2013\u2014]*)\s*:?\|")
-_RAW_MATH = re.compile(r"\$[^$\s][^$]*\$")
-
-
-class _PageText(HTMLParser):
-    """The text a reader sees on a page: not code, scripts, styles or rendered math."""
-
-    _SKIP = {"pre", "code", "script", "style", "textarea", "kbd", "samp"}
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.depth = 0
-        self.math = 0
-        self.parts: list[str] = []
-        self._stack: list[tuple[str, bool]] = []
-
-    def handle_starttag(self, tag, attrs):  # noqa: D102
-        if tag in ("br", "img", "meta", "link", "input", "hr"):
-            return
-        classes = (dict(attrs).get("class") or "").split()
-        is_math = "math" in classes
-        self._stack.append((tag, is_math))
-        self.depth += tag in self._SKIP
-        self.math += is_math
-
-    def handle_endtag(self, tag):  # noqa: D102
-        while self._stack:
-            name, is_math = self._stack.pop()
-            self.depth -= name in self._SKIP
-            self.math -= is_math
-            if name == tag:
-                break
-
-    def handle_data(self, data):  # noqa: D102
-        if self.depth == 0 and self.math == 0:
-            self.parts.append(data)
-
-
-def rendering_problems(html_dir: Path) -> list[str]:
-    """Pages of a built book that show Markdown unrendered: a table's ``|---|`` row or
-    ``$...$`` math left as text (outside code, which may hold both)."""
-    problems = []
-    for page in sorted(Path(html_dir).rglob("*.html")):
-        if "_static" in page.parts or "_sources" in page.parts:
-            continue
-        parser = _PageText()
-        parser.feed(page.read_text(encoding="utf-8", errors="replace"))
-        for line in "".join(parser.parts).splitlines():
-            for pattern, what in ((_RAW_TABLE, "a raw Markdown table"), (_RAW_MATH, "raw $math$")):
-                m = pattern.search(line)
-                if m:
-                    rel = page.relative_to(html_dir)
-                    problems.append(f"{rel}: {what}: {line.strip()[:120]!r}")
-    return problems
 
 
 #: the introduction's headline table, written from the summary chapter's before each build
@@ -333,6 +317,12 @@ def build_book(*, strict: bool = True) -> Path:
     problems = rendering_problems(html)
     if strict and problems:
         raise RuntimeError("the book shows unrendered Markdown:\n  " + "\n  ".join(problems[:20]))
+    problems = page_problems(html)
+    if strict and problems:
+        raise RuntimeError(
+            "the book's pages show leftovers of the notebooks or the build:\n  "
+            + "\n  ".join(problems[:30])
+        )
     index = html / "index.html"
     n_videos, bad = built_video_problems(html)
     if bad:
@@ -360,9 +350,13 @@ def _check_seed(value: str | None) -> int | None:
 
 
 README = ROOT / "README.md"
+
+
 _README_BEGIN = (
     "<!-- chapter parameters: begin (python -m vfilc.book.reproduce parameters --readme) -->"
 )
+
+
 _README_END = "<!-- chapter parameters: end -->"
 
 
@@ -394,6 +388,8 @@ def readme_parameters(readme: Path = README) -> str:
 
 
 _RESULTS_BEGIN = "<!-- results: begin (python -m vfilc.book.reproduce results --readme) -->"
+
+
 _RESULTS_END = "<!-- results: end -->"
 
 
@@ -431,6 +427,8 @@ def write_readme_results(readme: Path = README, path: Path | None = None) -> boo
 
 
 _CLASS = re.compile(r"Trained in the `([^`]+)` training class")
+
+
 _NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:e-?\d+)?")
 
 
