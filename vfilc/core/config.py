@@ -305,15 +305,20 @@ class Profile:
 
 
 PROFILES: dict[str, Profile] = {
+    # 30 epochs at a constant rate: the budget issue 21's study chose (README, "How the wiping
+    # model depends on its training"). At 15, with the plateau stop or without it, the wiping
+    # model's plain-VFIL curve fell past 1.4-1.8 Hz for one training seed of two; at 30 it
+    # rose to the first speed-limit failure for both seeds, on both surfaces.
     "full": Profile(
         "full",
         n_trials=5,
         n_iterations=10,
-        epochs=15,
+        epochs=30,
         window_s=12.0,
         max_retries=5,
         demo_s=40.0,
         num_layers=2,
+        plateau_stop=False,
     ),
     "ci": Profile(
         "ci",
