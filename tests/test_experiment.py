@@ -564,3 +564,29 @@ def check_profile_ci():
     from vfilc.core.config import check_profile
 
     return check_profile("ci")
+
+
+def test_a_trials_stored_name_survives_moving_the_data_folder(tmp_path, monkeypatch):
+    """A copied or moved data folder (VFILC_DATA=...) keeps its stored trials: the model file
+    and the trajectory folder key a trial by where they lie inside the data folder."""
+    from vfilc.core import config
+    from vfilc.core.parallel import trial_name
+    from vfilc.runs.experiment import TrialSpec
+
+    def spec(root, model="m.pt", traj="wiping"):
+        paths = {"model_path": str(root / "models" / model),
+                 "trajectory_dir": str(root / "results" / "trajectories" / traj)}  # fmt: skip
+        return TrialSpec(**GOOD_SPEC, **paths)
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    monkeypatch.setattr(config, "DATA_DIR", a)
+    in_a = trial_name(spec(a))
+    monkeypatch.setattr(config, "DATA_DIR", b)
+    assert trial_name(spec(b)) == in_a
+    # another model file, another trajectory folder or no trajectories: another trial
+    no_traj = TrialSpec(**{**GOOD_SPEC, "model_path": str(b / "models" / "m.pt")})
+    others = {trial_name(spec(b, model="n.pt")), trial_name(spec(b, traj="other")),
+              trial_name(no_traj)}  # fmt: skip
+    assert in_a not in others and len(others) == 3
+    # a path outside the data folder keys by itself
+    assert trial_name(spec(a)) != in_a

@@ -273,6 +273,10 @@ def test_pin_worker_threads_without_threadpoolctl(monkeypatch):
     monkeypatch.setitem(sys.modules, "threadpoolctl", None)  # import fails
     monkeypatch.setitem(sys.modules, "torch", fake_torch)
     monkeypatch.setattr(par, "_limits", None)
+    # the stand-in torch is not one the pin check can read (that check has tests of its own)
+    from vfilc.core import determinism
+
+    monkeypatch.setattr(determinism, "check", lambda: None)
     done = par.pin_worker_threads()
     assert done == {"env": True, "threadpoolctl": False, "torch": True}
     assert all(os.environ[v] == "1" for v in par.THREAD_ENV_VARS)

@@ -332,10 +332,13 @@ class SweepError(RuntimeError):
 
 
 def trial_name(spec: Any) -> str:
-    """The store name of a trial's result: ``trial-`` and the spec's config key."""
+    """The store name of a trial's result: ``trial-`` and the config key of the spec, or of
+    its ``store_key()`` where it has one (a spec that names machine paths keys them by what
+    they are, not where they lie: :meth:`vfilc.runs.experiment.TrialSpec.store_key`)."""
     from vfilc.core.cache import config_key
 
-    return f"trial-{config_key(spec)}"
+    key = spec.store_key() if callable(getattr(spec, "store_key", None)) else spec
+    return f"trial-{config_key(key)}"
 
 
 def _format_traceback(exc: BaseException) -> str:

@@ -374,6 +374,25 @@ class TrialSpec:
         check_seed(self.trial, "trial")
         check_seed(self.seed, "seed")
 
+    def store_key(self) -> dict[str, Any]:
+        """What names the trial's stored result (:func:`vfilc.core.parallel.trial_name`): every
+        field, with the model file and the trajectory folder relative to the data folder where
+        they lie in it, so that a data folder moved or copied elsewhere (``VFILC_DATA``) keeps
+        its trials.  The store's own key holds the model files' contents."""
+        from dataclasses import asdict
+
+        from vfilc.core import config
+
+        root = Path(config.DATA_DIR).resolve()
+        out = asdict(self)
+        for name in ("model_path", "trajectory_dir"):
+            if out[name] is not None:
+                try:
+                    out[name] = "<data>/" + Path(out[name]).resolve().relative_to(root).as_posix()
+                except ValueError:  # outside the data folder: the path itself
+                    pass
+        return out
+
     @classmethod
     def non_vfil(cls, **fields: Any) -> TrialSpec:
         """The non-VFIL baseline's trial: one iteration at the command, no ILC gains."""
