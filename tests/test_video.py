@@ -292,6 +292,53 @@ def test_a_wiping_scene_stepped_with_zero_control_becomes_a_clip(tmp_path):
     assert mp4.mp4_info(v.path).duration_s == pytest.approx(26 / 25, abs=0.02)
 
 
+def _h264(path: Path, n: int) -> Path:
+    """``n`` black frames as H.264 in an MP4, written as FFmpeg does by default (moov last)."""
+    w = imageio_ffmpeg.write_frames(str(path), SIZE, fps=25, codec="libx264", macro_block_size=1)
+    w.send(None)
+    for _ in range(n):
+        w.send(np.zeros((SIZE[1], SIZE[0], 3), np.uint8))
+    w.close()
+    return path
+
+
+def test_mp4_info_of_a_file_written_without_faststart(tmp_path):
+    info = mp4.mp4_info(_h264(tmp_path / "slow.mp4", 5))
+    assert info.video_codecs == ("avc1",) and not info.faststart
+    assert info.major_brand == "isom" and "isom" in info.brands
+    assert info.duration_s == pytest.approx(5 / 25, abs=0.02)
+    track = next(t for t in info.tracks if t["handler"] == "vide")
+    assert (track["width"], track["height"], track["samples"]) == (*SIZE, 5)
+    assert mp4.video_file_problem(tmp_path / "slow.mp4") == ""
+
+
+def test_a_file_the_book_cannot_play_gets_a_one_line_problem(tmp_path, monkeypatch):
+    good = _h264(tmp_path / "good.mp4", 5).read_bytes()
+    mkv = tmp_path / "other.mkv"
+    w = imageio_ffmpeg.write_frames(str(mkv), SIZE, fps=25, codec="libx264", macro_block_size=1)
+    w.send(None)
+    w.send(np.zeros((SIZE[1], SIZE[0], 3), np.uint8))
+    w.close()
+    files = {
+        "text.mp4": (b"not a movie at all", "does not start with an ftyp box"),
+        "other.mkv": (mkv.read_bytes(), "does not start with an ftyp box"),
+        "half.mp4": (good[: len(good) // 2], "runs past the end of the file"),
+        "ftyp.mp4": (good[: int.from_bytes(good[:4], "big")], "not a complete movie"),
+    }
+    for name, (data, why) in files.items():
+        (tmp_path / name).write_bytes(data)
+        problem = mp4.video_file_problem(tmp_path / name)
+        assert problem.startswith("is not a readable MP4") and why in problem, (name, problem)
+        assert "\n" not in problem
+
+    def refuse(*args, **kwargs):
+        raise mp4.av.error.InvalidDataError(1094995529, "Invalid data", args[0])
+
+    monkeypatch.setattr(mp4.av, "open", refuse)  # what FFmpeg's demuxer refuses is caught too
+    problem = mp4.video_file_problem(tmp_path / "good.mp4")
+    assert problem.startswith("is not a readable MP4 (FFmpeg cannot read") and "\n" not in problem
+
+
 # --- the book ---------------------------------------------------------------------------------
 
 

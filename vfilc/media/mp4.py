@@ -1,14 +1,21 @@
 """What an MP4 file holds: its codec, size, frames and duration (:func:`mp4_info`), and the
 one-line problem of a file the book cannot play (:func:`video_file_problem`).
+
+The brands, the duration and each track's codec, frame size and frame count are FFmpeg's
+reading of the file, through PyAV (``av``).  FFmpeg does not say where the ``moov`` box lies,
+so the order of the top-level boxes is read here from their headers alone
+(:func:`_top_level_boxes`); that scan also refuses a file that is not an MP4 or is truncated
+before FFmpeg opens it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import struct
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+import av
 
 __all__ = [
     "Mp4Info",
@@ -20,9 +27,10 @@ __all__ = [
 @dataclasses.dataclass(frozen=True)
 class Mp4Info:
     """What :func:`mp4_info` read: the ``ftyp`` brands, the movie duration (``mvhd``), each
-    track's handler and sample entry (``avc1`` is H.264), frame size and sample count, and
-    whether the ``moov`` box comes before ``mdat`` (``+faststart``: playback starts before
-    the whole file has arrived)."""
+    track's handler (``vide``, ``soun``, else FFmpeg's stream type), codec tag (the sample
+    entry: ``avc1`` is H.264), frame size and sample count, and whether the ``moov`` box
+    comes before ``mdat`` (``+faststart``: playback starts before the whole file has
+    arrived)."""
 
     major_brand: str
     brands: tuple[str, ...]
@@ -35,81 +43,70 @@ class Mp4Info:
         return tuple(t["codec"] for t in self.tracks if t["handler"] == "vide")
 
 
-_CONTAINERS = {b"moov", b"trak", b"mdia", b"minf", b"stbl"}
+def _top_level_boxes(path: Path) -> list[bytes]:
+    """The types of the file's top-level boxes, in order; raise :class:`ValueError` where a
+    box runs past the end of the file (a truncated file)."""
+    kinds = []
+    with path.open("rb") as f:
+        end = f.seek(0, 2)
+        pos = 0
+        while pos + 8 <= end:
+            f.seek(pos)
+            head = f.read(16)
+            size, kind = struct.unpack(">I4s", head[:8])
+            length = 8
+            if size == 1:
+                if len(head) < 16:
+                    raise ValueError("truncated box header")
+                size, length = struct.unpack(">Q", head[8:16])[0], 16
+            elif size == 0:  # the last box, up to the end of the file
+                size = end - pos
+            if size < length or pos + size > end:
+                name = kind.decode("latin-1")
+                raise ValueError(f"box {name!r} at byte {pos} runs past the end of the file")
+            kinds.append(kind)
+            pos += size
+    return kinds
 
 
-def _boxes(buf: bytes, start: int, end: int) -> Iterator[tuple[bytes, int, int]]:
-    """(type, payload start, box end) of the boxes in ``buf[start:end]``."""
-    pos = start
-    while pos + 8 <= end:
-        size, kind = struct.unpack(">I4s", buf[pos : pos + 8])
-        head = 8
-        if size == 1:
-            if pos + 16 > end:
-                raise ValueError("truncated box header")
-            size = struct.unpack(">Q", buf[pos + 8 : pos + 16])[0]
-            head = 16
-        elif size == 0:
-            size = end - pos
-        if size < head or pos + size > end:
-            raise ValueError(f"box {kind!r} at byte {pos} runs past its container")
-        yield kind, pos + head, pos + size
-        pos += size
+_HANDLERS = {"video": "vide", "audio": "soun"}
+
+
+def _track(stream: av.stream.Stream) -> dict[str, Any]:
+    cc = stream.codec_context
+    video = stream.type == "video"
+    return {
+        "handler": _HANDLERS.get(stream.type, stream.type),
+        "codec": cc.codec_tag if cc is not None else "",
+        "width": cc.width if video else 0,
+        "height": cc.height if video else 0,
+        "samples": stream.frames,
+    }
 
 
 def mp4_info(path: Path | str) -> Mp4Info:
-    """Read the boxes of an MP4 file; raise :class:`ValueError` if it is not one."""
-    buf = Path(path).read_bytes()
-    top = list(_boxes(buf, 0, len(buf)))
-    if not top or top[0][0] != b"ftyp":
-        raise ValueError(f"{path} is not an MP4 file: it does not start with an ftyp box")
-    _, a, b = top[0]
-    major = buf[a : a + 4].decode("latin-1")
-    brands = tuple(buf[i : i + 4].decode("latin-1") for i in range(a + 8, b - 3, 4))
-    order = [k for k, _, _ in top]
+    """Read an MP4 file's metadata; raise :class:`ValueError` if it is not one."""
+    path = Path(path)
+    with path.open("rb") as f:
+        if f.read(8)[4:] != b"ftyp":
+            raise ValueError(f"{path} is not an MP4 file: it does not start with an ftyp box")
+    order = _top_level_boxes(path)
     if b"moov" not in order or b"mdat" not in order:
         raise ValueError(f"{path} has no moov or no mdat box: not a complete movie")
-    duration = 0.0
-    tracks: list[dict[str, Any]] = []
-
-    def walk(start: int, end: int, track: dict[str, Any] | None) -> None:
-        nonlocal duration
-        for kind, a, b in _boxes(buf, start, end):
-            if kind == b"mvhd":
-                if buf[a] == 1:
-                    scale, dur = struct.unpack(">IQ", buf[a + 20 : a + 32])
-                else:
-                    scale, dur = struct.unpack(">II", buf[a + 12 : a + 20])
-                duration = dur / scale if scale else 0.0
-            elif kind == b"trak":
-                t: dict[str, Any] = {"handler": "", "codec": "", "width": 0, "height": 0}
-                t["samples"] = 0
-                walk(a, b, t)
-                tracks.append(t)
-            elif kind in _CONTAINERS:
-                walk(a, b, track)
-            elif track is not None and kind == b"hdlr":
-                track["handler"] = buf[a + 8 : a + 12].decode("latin-1")
-            elif track is not None and kind == b"stsd":
-                entries = list(_boxes(buf, a + 8, b))
-                if entries:
-                    codec, ea, _ = entries[0]
-                    track["codec"] = codec.decode("latin-1")
-                    if track["handler"] == "vide":
-                        track["width"], track["height"] = struct.unpack(
-                            ">HH", buf[ea + 24 : ea + 28]
-                        )
-            elif track is not None and kind == b"stts":
-                (count,) = struct.unpack(">I", buf[a + 4 : a + 8])
-                track["samples"] = sum(
-                    struct.unpack(">I", buf[a + 8 + 8 * i : a + 12 + 8 * i])[0]
-                    for i in range(count)
-                )
-
-    moov = next((a, b) for k, a, b in top if k == b"moov")
-    walk(*moov, None)
+    try:
+        with av.open(str(path)) as c:
+            meta = dict(c.metadata)
+            duration = c.duration / av.time_base if c.duration else 0.0
+            tracks = tuple(_track(s) for s in c.streams)
+    except av.FFmpegError as err:
+        raise ValueError(f"FFmpeg cannot read {path}: {err.strerror}") from None
+    compatible = meta.get("compatible_brands", "")
     return Mp4Info(
-        major, brands, duration, tuple(tracks), order.index(b"moov") < order.index(b"mdat")
+        meta.get("major_brand", ""),
+        tuple(compatible[i : i + 4] for i in range(0, len(compatible) - 3, 4)),
+        duration,
+        tracks,
+        order.index(b"moov") < order.index(b"mdat"),
     )
 
 
@@ -119,7 +116,7 @@ def video_file_problem(path: Path) -> str:
         return "is missing"
     try:
         info = mp4_info(path)
-    except (OSError, ValueError, struct.error) as err:
+    except (OSError, ValueError) as err:
         return f"is not a readable MP4 ({err})"
     if "avc1" not in info.video_codecs:
         return f"has no H.264 (avc1) video track (video tracks: {list(info.video_codecs)})"
