@@ -52,6 +52,10 @@ def test_a_parameters_cell_with_code_or_missing_is_refused(tmp_path):
     nbformat.write(nb, tmp_path / "none.ipynb")
     with pytest.raises(ConfigError, match="exactly one code cell tagged 'parameters'"):
         declared_parameters(tmp_path / "none.ipynb")
+    for name, text in {"text": "not json", "empty": "{}", "nocells": '{"nbformat": 4}'}.items():
+        (tmp_path / f"{name}.ipynb").write_text(text)
+        with pytest.raises(ConfigError, match=f"notebook .*{name}.ipynb cannot be read"):
+            declared_parameters(tmp_path / f"{name}.ipynb")
 
 
 def test_injected_names_come_only_from_papermills_cells():

@@ -21,7 +21,6 @@ from __future__ import annotations
 import ast
 import difflib
 import io
-import json
 import tokenize
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -100,21 +99,20 @@ class Declared:
 
 
 def _parameters_source(path: Path) -> str:
+    import nbformat
+
     try:
-        nb = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
+        nb = nbformat.read(path, as_version=4)
+    except (OSError, ValueError, nbformat.ValidationError) as exc:
         raise ConfigError(f"notebook {path} cannot be read: {exc}") from exc
     cells = [
-        c
-        for c in nb.get("cells", [])
-        if c.get("cell_type") == "code" and "parameters" in c.get("metadata", {}).get("tags", [])
+        c for c in nb.cells if c.cell_type == "code" and "parameters" in c.metadata.get("tags", [])
     ]
     if len(cells) != 1:
         raise ConfigError(
             f"notebook {path} must have exactly one code cell tagged 'parameters', has {len(cells)}"
         )
-    src = cells[0]["source"]
-    return "".join(src) if isinstance(src, list) else str(src)
+    return cells[0].source
 
 
 def _assignments(source: str, where: str) -> list[tuple[str, int, str]]:

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import html
-import json
 import os
 import shutil
 from collections.abc import Iterable
@@ -173,15 +172,16 @@ def _ref_problems(refs: Iterable[VideoRef], folder: Path, where: str) -> list[st
 
 
 def _notebook_html(path: Path) -> str:
-    nb = json.loads(path.read_text())
+    import nbformat
+
+    nb = nbformat.read(path, as_version=4)  # sources and outputs joined into strings
     texts = []
-    for cell in nb.get("cells", []):
-        src = cell.get("source", "")
-        texts.append("".join(src) if isinstance(src, list) else src)
+    for cell in nb.cells:
+        texts.append(cell.source)
         for out in cell.get("outputs", []):
             data = out.get("data", {}).get("text/html")
             if data is not None:
-                texts.append("".join(data) if isinstance(data, list) else data)
+                texts.append(data)
     return "\n".join(texts)
 
 
