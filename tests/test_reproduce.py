@@ -1,5 +1,6 @@
 """The reproduce entry point refuses bad input before work, and the book build is strict."""
 
+import json
 import shutil
 import subprocess
 import sys
@@ -136,6 +137,34 @@ def test_run_notebook_passes_papermill_nothing_undeclared(tmp_path, monkeypatch)
         ROOT / "notebooks" / "04_vfil.ipynb", "ci", workers=2, seed=1, out_dir=tmp_path
     )
     assert seen == {"profile": "ci"}
+
+
+def test_run_notebook_writes_the_chapter_with_its_parameter_cells_removed(tmp_path, monkeypatch):
+    import papermill
+
+    def fake_execute(src, out, *, parameters, **kw):
+        nb = nbformat.v4.new_notebook()
+        nb.cells = [
+            nbformat.v4.new_code_cell('profile = "full"\nseed = 0\n',
+                                      metadata={"tags": ["parameters"]}),
+            nbformat.v4.new_code_cell('# Parameters\nprofile = "ci"\n',
+                                      metadata={"tags": ["injected-parameters"]}),
+            nbformat.v4.new_code_cell("print('a')\nprint('b')", outputs=[
+                nbformat.v4.new_output("stream", name="stdout", text="a\nb\n")]),
+        ]  # fmt: skip
+        nbformat.write(nb, out)
+
+    monkeypatch.setattr(papermill, "execute_notebook", fake_execute)
+    monkeypatch.setattr(reproduce, "DATA_DIR", tmp_path / "data")
+    chapter = reproduce.run_notebook(ROOT / "notebooks" / "04_vfil.ipynb", "ci", out_dir=tmp_path)
+    nb = nbformat.read(chapter, as_version=4)
+    nbformat.validate(nb)
+    assert [c.metadata.get("tags", []) for c in nb.cells] == [
+        ["parameters", "remove-cell"], ["injected-parameters", "remove-cell"], []]  # fmt: skip
+    assert nb.cells[2].outputs[0].text == "a\nb\n"
+    raw = json.loads(chapter.read_text(encoding="utf-8"))  # written as nbformat writes: lines
+    assert raw["cells"][0]["source"] == ['profile = "full"\n', "seed = 0\n"]
+    assert not list(tmp_path.glob(".*.ipynb"))  # no partial or failed notebook left
 
 
 def test_an_option_no_chapter_declares_is_refused_before_any_run(monkeypatch, capsys):

@@ -171,9 +171,9 @@ def run_notebook(
             f"--- cell source ---\n{err.source}\n--- error ---\n{err.ename}: {err.evalue}\n"
             f"The executed notebook with the traceback is {failed}"
         ) from None
-    import json
+    import nbformat
 
-    executed = json.loads(partial.read_text(encoding="utf-8"))
+    executed = nbformat.read(partial, as_version=4)
     for cell, text in stderr_outputs(executed):  # the book hides them; the console need not
         first = text.strip().splitlines()[:3]
         print(f"   stderr of cell {cell} (not in the book): " + " | ".join(first), flush=True)
@@ -188,9 +188,7 @@ def run_notebook(
             + f"\nThe executed notebook is {failed}"
         )
     if remove_parameter_cells(executed):  # the book shows no parameters cell
-        import nbformat
-
-        nbformat.write(nbformat.from_dict(executed), str(partial))
+        nbformat.write(executed, partial)
     os.replace(partial, target)
     # a failed run's notebook, kept for its traceback, is stale once the chapter has run
     (out_dir / f".{source.stem}.failed.ipynb").unlink(missing_ok=True)
