@@ -331,10 +331,12 @@ def test_a_file_the_book_cannot_play_gets_a_one_line_problem(tmp_path, monkeypat
         assert problem.startswith("is not a readable MP4") and why in problem, (name, problem)
         assert "\n" not in problem
 
-    def refuse(*args, **kwargs):
-        raise mp4.av.error.InvalidDataError(1094995529, "Invalid data", args[0])
+    import av
 
-    monkeypatch.setattr(mp4.av, "open", refuse)  # what FFmpeg's demuxer refuses is caught too
+    def refuse(*args, **kwargs):
+        raise av.error.InvalidDataError(1094995529, "Invalid data", args[0])
+
+    monkeypatch.setattr(av, "open", refuse)  # what FFmpeg's demuxer refuses is caught too
     problem = mp4.video_file_problem(tmp_path / "good.mp4")
     assert problem.startswith("is not a readable MP4 (FFmpeg cannot read") and "\n" not in problem
 

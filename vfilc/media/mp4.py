@@ -4,8 +4,9 @@ one-line problem of a file the book cannot play (:func:`video_file_problem`).
 The brands, the duration and each track's codec, frame size and frame count are FFmpeg's
 reading of the file, through PyAV (``av``).  FFmpeg does not say where the ``moov`` box lies,
 so the order of the top-level boxes is read here from their headers alone
-(:func:`_top_level_boxes`); that scan also refuses a file that is not an MP4 or is truncated
-before FFmpeg opens it.
+(:func:`_top_level_boxes`).  Before FFmpeg opens the file, its first box refuses a file that
+is not an MP4 and that scan one that is truncated; FFmpeg's own errors become
+:class:`ValueError`, so a file the book cannot play gets a one-line reason, not a traceback.
 """
 
 from __future__ import annotations
@@ -13,9 +14,10 @@ from __future__ import annotations
 import dataclasses
 import struct
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import av
+if TYPE_CHECKING:
+    import av.stream
 
 __all__ = [
     "Mp4Info",
@@ -86,6 +88,8 @@ def _track(stream: av.stream.Stream) -> dict[str, Any]:
 
 def mp4_info(path: Path | str) -> Mp4Info:
     """Read an MP4 file's metadata; raise :class:`ValueError` if it is not one."""
+    import av  # here, not at module level: its FFmpeg libraries load in about 0.1-0.25 s
+
     path = Path(path)
     with path.open("rb") as f:
         if f.read(8)[4:] != b"ftyp":
