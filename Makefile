@@ -69,6 +69,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_determinism.py
 	$(BIN)/python benchmarks/bench_training.py
 	$(BIN)/python benchmarks/profile_training.py
+	$(BIN)/python benchmarks/targets.py
 
 # JupyterLab refuses to run as root (as in a container) unless told --allow-root; the flag is
 # added only then, so that a normal user keeps the server's guard against running as root.

@@ -29,10 +29,14 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from vfilc.core.config import PROFILES, TASKS  # noqa: E402
-from vfilc.learning.model import Normalizer, StepPredictor, VFILCNet  # noqa: E402
+from vfilc.learning.model import Normalizer, VFILCNet  # noqa: E402
+from vfilc.learning.step import StepPredictor  # noqa: E402
 from vfilc.runs.experiment import run_iteration  # noqa: E402
 from vfilc.runs.scaling import SwingModel  # noqa: E402
 from vfilc.sim.tasks import make_task  # noqa: E402
+
+#: issue 17's target: the closed loop at no less than this fraction of bare mj_step
+LOOP_TARGET = 0.6
 
 
 def closed_loop(task: str, condition: str, layers: int, seconds: float) -> tuple[float, float]:
@@ -116,13 +120,16 @@ def main(argv: list[str] | None = None) -> None:
     layers = PROFILES["full"].num_layers
     print(f"closed loop against bare mj_step of the same motion (model of {layers} layers,")
     print("stepping at f_ref F/f0 of the task's fastest command)")
-    print(f"{'scene':24s} {'closed loop':>12s} {'bare mj_step':>13s} {'ratio':>7s}  (sim s/wall s)")
+    print(f"{'scene':24s} {'closed loop':>12s} {'bare mj_step':>13s} {'ratio':>7s}  "
+          f"(sim s/wall s; issue 17's target: ratio >= {LOOP_TARGET})")  # fmt: skip
     for task, spec in TASKS.items():
         for cond in spec.conditions:
             runs = [closed_loop(task, cond, layers, args.seconds) for _ in range(args.repeat)]
             loop = max(r[0] for r in runs)
             bare = max(r[1] for r in runs)
-            print(f"{task + ' ' + cond:24s} {loop:12.1f} {bare:13.1f} {loop / bare:7.3f}")
+            verdict = "met" if loop / bare >= LOOP_TARGET else "missed"
+            ratio = loop / bare
+            print(f"{task + ' ' + cond:24s} {loop:12.1f} {bare:13.1f} {ratio:7.3f}  {verdict}")
     print("\nmodel step, batch 1, one thread (us)")
     for n_layers in (2, 8):
         fast, ref = min((model_step(n_layers) for _ in range(args.repeat)), key=lambda r: r[0])
