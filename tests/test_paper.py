@@ -203,3 +203,44 @@ def test_bootstrap_keeps_each_trials_attempts_together():
         e = (d.f_cmd - d.f_res).abs()
         ratio = e[d.iteration == 2].to_numpy() / e[d.iteration == 1].to_numpy()
         assert np.allclose(ratio, 0.5)
+
+
+def test_a_count_before_400_successes_gives_our_failures_by_kind_and_rates():
+    """We did not run 400 successes: the count is not applicable, but its basis counts our
+    failures by kind and both sides get a rate of their attempts."""
+    t = wiping_table()
+    extra = [row("vfilc", 1.4, 2, 1, k, None, failure=f) for k, f in
+             enumerate(["grasp_lost", "grasp_lost", "reference_not_positive"])]  # fmt: skip
+    t = pd.concat([t, pd.DataFrame(extra)], ignore_index=True)
+    w = compare({"wiping": t}, n_boot=0).set_index("metric")
+    r = w.loc["failed iterations (speed limit) before 400 successes"]
+    assert math.isnan(r["ours"]) and r["basis"].startswith("not applicable")
+    # 1.4 Hz: 8 attempts, 4 successful, 1 speed_limit, 2 grasp_lost, 1 reference_not_positive
+    assert (
+        "1 speed_limit and 3 other failures (grasp_lost 2, reference_not_positive 1) "
+        "in 8 attempts (12 % and 38 %)" in r["basis"]
+    )
+    assert r["ours_rate"] == pytest.approx(100 / 8)
+    assert r["paper_rate"] == pytest.approx(100 * 89 / 489)
+    zero = w.loc["failed iterations before 400 successes"]  # 0.6 Hz: none failed
+    assert zero["ours_rate"] == 0 and zero["paper_rate"] == 0
+    assert "0 failures in 2 attempts (0 %)" in zero["basis"]
+    other = w[w.task == "wiping"].loc["failed iterations"]  # non-VFIL: a count, by kind
+    assert other["ours"] == 0 and "failed: none" in other["basis"]
+    assert w.loc["success rate", "paper_rate"].isna().all()  # a rate is compared as it is
+
+
+def test_a_reduction_paired_over_fewer_trials_gives_the_all_trial_figure_beside_it():
+    rows = [
+        row("vfilc", 1.4, 0, 1, 0, 1.2),
+        row("vfilc", 1.4, 0, 2, 0, 1.3),
+        row("vfilc", 1.4, 0, 3, 0, 1.38),
+        row("vfilc", 1.4, 1, 1, 0, 1.0),
+        row("vfilc", 1.4, 1, 2, 0, None, failure="speed_limit"),
+    ]
+    t = pd.DataFrame(rows).assign(n_iterations=3)
+    w = compare({"wiping": t}, n_boot=0).set_index("metric")
+    basis = w[w.task == "wiping"].loc["error reduction iteration 1 to 10", "basis"]
+    # paired: 0.2 -> 0.02 (90 %); all: 0.3 (2 trials) -> 0.02 (1 trial), 93 %
+    assert "paired over the 1 of 2 trials" in basis
+    assert "over all trials that succeeded at each (iteration 1: 2, iteration 3: 1) 93 %" in basis

@@ -11,7 +11,10 @@ the trials reached them, how many attempts.  Two rules keep the comparison hones
   the trials that reached it, from their own first and last iterations;
 - a row our runs cannot produce is *not applicable*, with the reason, not a number: a count
   "before 400 successes" when we did not reach the paper's number of successes, a knock-down
-  outlier when no mortar was knocked down.
+  outlier when no mortar was knocked down.  Such a count still has a rate on both sides
+  (``paper_rate``, ``ours_rate``): the paper's failures as a percentage of its attempts
+  (failures plus the successes they came before), ours of our attempts, and its ``basis``
+  gives our failures by kind.
 
 Each of our numbers carries a 95 % bootstrap interval over trials (:func:`bootstrap_tables`):
 the trials of every setting (task, method, condition, command, gain set) are drawn with
@@ -255,10 +258,11 @@ def compare(tables: Mapping[str, pd.DataFrame], n_boot: int = N_BOOT) -> pd.Data
     """Every row of the paper's results with ``ours`` computed from ``tables`` (task ->
     table), its 95 % bootstrap interval over trials (``ci_low``, ``ci_high``; NaN where a
     draw cannot compute it, and ``n_boot=0`` skips them) and ``basis``: what ours rests on,
-    or why it is not applicable."""
+    or why it is not applicable; for a count of failures "before N successes", ``paper_rate``
+    and ``ours_rate``, each the failures as a percentage of the attempts (NaN elsewhere)."""
     paper = paper_results()
     draws = bootstrap_tables(tables, n_boot) if n_boot else []
-    ours, basis, lows, highs = [], [], [], []
+    ours, basis, lows, highs, paper_rate, ours_rate = [], [], [], [], [], []
     for row in paper.itertuples():
         rule = _RULES.get((row.task, row.setting, row.metric))
         if rule is None:
@@ -266,10 +270,16 @@ def compare(tables: Mapping[str, pd.DataFrame], n_boot: int = N_BOOT) -> pd.Data
             basis.append("no rule")
             lows.append(math.nan)
             highs.append(math.nan)
+            paper_rate.append(math.nan)
+            ours_rate.append(math.nan)
             continue
         o = rule(tables)
         ours.append(o.value)
         basis.append(o.basis)
+        # a count "before N successes": the paper's as a rate of its N + count attempts
+        p = float(row.value)
+        paper_rate.append(100.0 * p / (p + o.before) if o.before and p >= 0 else math.nan)
+        ours_rate.append(o.rate if o.before else math.nan)
         lo, hi = (
             _interval([rule(d).value for d in draws])
             if draws and math.isfinite(o.value)
@@ -282,6 +292,8 @@ def compare(tables: Mapping[str, pd.DataFrame], n_boot: int = N_BOOT) -> pd.Data
     out["ci_low"] = lows
     out["ci_high"] = highs
     out["basis"] = basis
+    out["paper_rate"] = paper_rate
+    out["ours_rate"] = ours_rate
     return out
 
 

@@ -33,6 +33,7 @@ __all__ = [
     "f_res_at",
     "spill_per_trial",
     "knockdown_spill",
+    "failure_counts",
     "failures_before",
     "failures",
     "grasp_failures",
@@ -45,10 +46,17 @@ TRIAL = ["condition", "f_cmd", "gain_set", "trial"]
 
 @dataclass(frozen=True)
 class Ours:
-    """One of our numbers and what it rests on (NaN with the reason when not applicable)."""
+    """One of our numbers and what it rests on (NaN with the reason when not applicable).
+
+    A count of failures "before N successes" also carries ``rate``, the percentage of our
+    attempts that failed so, and ``before`` = N, so that the paper's count can be set beside
+    it as a rate of the paper's attempts (count / (count + N)) even where ours cannot be a
+    count before the same N successes."""
 
     value: float
     basis: str
+    rate: float = math.nan
+    before: int = 0
 
 
 def na(reason: str) -> Ours:
@@ -141,8 +149,15 @@ def paired_reduction(df: pd.DataFrame) -> Ours:
     if len(both) == 0:
         return na(f"no trial succeeded at both iteration 1 and iteration {last}")
     value = reduction(float(e1[both].mean()), float(eN[both].mean()))
-    return Ours(value, f"iteration 1 to {last}, paired over the {len(both)} of {n} trials "
-                       f"that reached it ({conditions(df)})")  # fmt: skip
+    basis = (f"iteration 1 to {last}, paired over the {len(both)} of {n} trials that reached "
+             f"it ({conditions(df)})")  # fmt: skip
+    if len(both) < max(len(e1), len(eN)):  # trials left out: the all-trial figure beside it
+        unpaired = reduction(float(e1.mean()), float(eN.mean()))
+        basis += (
+            f"; over all trials that succeeded at each (iteration 1: {len(e1)}, iteration "
+            f"{last}: {len(eN)}) {unpaired:.0f} %"
+        )
+    return Ours(value, basis)
 
 
 def against_baseline(vf: pd.DataFrame, nv: pd.DataFrame) -> Ours:
@@ -203,23 +218,60 @@ def knockdown_spill(df: pd.DataFrame) -> Ours:
     return Ours(v.value, v.basis + f"; {len(knocked)} knock-down(s)")
 
 
+def _by_kind(failed: pd.Series) -> str:
+    """``"grasp_lost 17, speed_limit 1"`` (most frequent first), ``"none"`` when empty."""
+    return ", ".join(f"{k} {n}" for k, n in failed.astype(str).value_counts().items()) or "none"
+
+
+def failure_counts(df: pd.DataFrame, kind: str | None = None) -> tuple[int, int, int, str]:
+    """``(attempts, failed of kind, failed otherwise, those others by kind)`` in ``df``; with
+    ``kind`` None every failure is of the kind and the last names them all by kind."""
+    bad = df[~df["success"].astype(bool)]["failure"].astype(str)
+    hit = bad.str.startswith(kind) if kind is not None else pd.Series(True, index=bad.index)
+    return len(df), int(hit.sum()), int((~hit).sum()), _by_kind(bad[~hit] if kind else bad)
+
+
+def _pct(n: int, of: int) -> str:
+    return f"{100.0 * n / of:.0f} %" if of else "n/a"
+
+
 def failures_before(df: pd.DataFrame, paper_successes: int, kind: str | None = None) -> Ours:
-    """Failed attempts (of ``kind``) over our successes, when those are the paper's count."""
+    """Failed attempts (of ``kind``) over our successes, when those are the paper's count.
+
+    Where we ran another number of successful iterations the count is not applicable, but
+    what it would count is still given: our failures of ``kind`` and of every other kind,
+    each a count and a percentage of the attempts (``rate``, beside which
+    :func:`vfilc.book.paper.compare` sets the paper's count as a rate of its attempts)."""
     successes = int(df["success"].astype(bool).sum())
-    if successes != paper_successes:
-        return na(f"we ran {successes} successful iterations here, not the paper's "
-                   f"{paper_successes}")  # fmt: skip
-    bad = df[~df["success"].astype(bool)]
+    attempts, hit, other, kinds = failure_counts(df, kind)
+    rate = 100.0 * hit / attempts if attempts else math.nan
     if kind is not None:
-        bad = bad[bad["failure"].astype(str).str.startswith(kind)]
-    return Ours(float(len(bad)), f"before our {successes} successful iterations")
+        kinds = f" ({kinds})" if other else ""
+        counted = (
+            f"{hit} {kind} and {other} other failures{kinds} in {attempts} attempts "
+            f"({_pct(hit, attempts)} and {_pct(other, attempts)})"
+        )
+    else:
+        kinds = f" ({kinds})" if hit else ""
+        counted = f"{hit} failures{kinds} in {attempts} attempts ({_pct(hit, attempts)})"
+    if successes != paper_successes:
+        return Ours(
+            math.nan,
+            f"not applicable as a count: we ran {successes} successful iterations here, not the "
+            f"paper's {paper_successes}; ours: {counted}",
+            rate=rate,
+            before=paper_successes,
+        )
+    return Ours(float(hit), f"before our {successes} successful iterations: {counted}",
+                rate=rate, before=paper_successes)  # fmt: skip
 
 
 def failures(df: pd.DataFrame, kind: str | None = None) -> Ours:
     bad = df[~df["success"].astype(bool)]
     if kind is not None:
         bad = bad[bad["failure"].astype(str).str.startswith(kind)]
-    return Ours(float(len(bad)), f"of {len(df)} attempts, {int(df['success'].sum())} successful")
+    return Ours(float(len(bad)), f"of {len(df)} attempts, {int(df['success'].sum())} successful "
+                                 f"(failed: {_by_kind(bad['failure'])})")  # fmt: skip
 
 
 def grasp_failures(df: pd.DataFrame) -> Ours:
