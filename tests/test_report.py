@@ -133,3 +133,65 @@ def test_departures_list_what_is_off_the_paper_and_what_explains_it():
     top = table[table.success].f_res.max()
     assert f"the fastest moved at {top:.3f} Hz" in text
     assert "past its fastest motion the plant slows" in text
+
+
+def _cmp(*rows):
+    keys = ("setting", "metric", "paper", "ours", "unit")
+    return pd.DataFrame([{"task": "wiping", **dict(zip(keys, r, strict=True)),
+                          "basis": f"b{i}"} for i, r in enumerate(rows)])  # fmt: skip
+
+
+def test_rates_depart_by_points_and_the_rule_is_on_the_page():
+    """A success rate of 73 % against 90 % is off by 17 points (within a quarter of 90, so the
+    old relative rule kept it off the list); 85 % against 90 % is not; a reduction of 9 %
+    against 5 % is within 10 points though nearly twice the paper's."""
+    from vfilc.book.report import RATE_POINTS, departure_rule, departures
+
+    assert RATE_POINTS == 10.0
+    cmp = _cmp(("all VFILC", "low rate", 90.0, 73.0, "%"),
+               ("all VFILC", "close rate", 90.0, 85.0, "%"),
+               ("1.4 Hz", "small reduction", 5.0, 9.0, "%"),
+               ("1.4 Hz", "error", 0.10, 0.12, "Hz"),
+               ("1.4 Hz", "far error", 0.10, 0.20, "Hz"))  # fmt: skip
+    text = departures("wiping", cmp, _table(0.7).assign(f_cmd=1.4))
+    assert departure_rule() in text and "more than 10 points" in text
+    assert "all VFILC, low rate: paper 90 %, ours 73 %, 17.0 points below (b0)" in text
+    assert "close rate" not in text and "small reduction" not in text
+    assert "1.4 Hz, error:" not in text and "far error: paper 0.1 Hz, ours 0.2 Hz" in text
+    assert "2 of the task's 5 rows are listed; the other 3 lie within these bounds" in text
+
+
+def test_a_count_before_n_successes_is_judged_as_a_rate_of_attempts():
+    from vfilc.book.report import departures
+
+    cmp = _cmp(("1.4 Hz VFILC", "speed limit before 400", 89.0, np.nan, "count"),
+               ("0.6 Hz VFILC", "failed before 400", 0.0, np.nan, "count"))  # fmt: skip
+    cmp["paper_rate"] = [100 * 89 / 489, 0.0]
+    cmp["ours_rate"] = [0.0, 5.0]  # 0 speed-limit failures; 5 % failed at 0.6 Hz
+    text = departures("wiping", cmp, _table(0.7).assign(f_cmd=1.4))
+    assert (
+        "1.4 Hz VFILC, speed limit before 400: paper 89, 18 % of its attempts; ours 0 % of our "
+        "attempts, 18.2 points below (b0)" in text
+    )
+    assert "failed before 400" not in text  # 5 points: within the rule
+
+
+def test_findings_show_the_all_trial_errors_beside_the_paired_ones():
+    """Trial 2 never gets past iteration 1: the all-trial iteration-1 error is over 3 trials,
+    the paired one over the 2 that reached the last iteration; both are printed, with n."""
+    from vfilc.book.report import findings
+
+    t = _table(0.7, gains=("basic",))
+    drop = (t.gain_set == "basic") & (t.trial == 2) & (t.iteration > 1)
+    t.loc[drop, "success"] = False
+    t.loc[drop, "failure"] = "speed_limit"
+    e = error_table(t).iloc[0]
+    assert e["trials at iteration 1"] == 3 and e["trials at last iteration"] == 2
+    assert e["paired trials"] == 2
+    vf = t[(t.method == "vfilc") & t.success & (t.iteration == 1)]
+    all1 = float((vf.f_cmd - vf.f_res).abs().mean())
+    assert e["|e| iteration 1, all"] == pytest.approx(all1)
+    assert e["|e| iteration 1"] != pytest.approx(all1)  # the paired figure differs
+    text = findings("wiping", t)
+    assert f"errs by {all1:.3f} Hz over 3 of 3 trials" in text
+    assert f"paired over the 2 trials that reached both, {e['|e| iteration 1']:.3f} Hz" in text

@@ -20,8 +20,11 @@ from vfilc.core.config import GAIN_SETS, check_task
 from vfilc.ilc.extrapolation import estimate_slope
 from vfilc.ilc.law import REFERENCE_FAILURE
 from vfilc.ilc.stability import classify_convergence, predict_convergence
+from vfilc.runs.measures import reduction
 
 __all__ = [
+    "RATE_POINTS",
+    "departure_rule",
     "findings",
     "failure_table",
     "reach_table",
@@ -71,7 +74,9 @@ def reach_table(table: pd.DataFrame) -> pd.DataFrame:
 
 def error_table(table: pd.DataFrame) -> pd.DataFrame:
     """Per VFILC setting: mean |f_cmd - f_res| at iteration 1 and at the last iteration over
-    the trials that reached it (paired), and the non-VFIL baseline's at the same command."""
+    the trials that reached it (paired), the same over every trial that succeeded at each
+    (``... all``, with ``trials at ...``: the figure a reader takes for "all trials"), and
+    the non-VFIL baseline's at the same command."""
     vf = table[table.method == "vfilc"]
     nv = table[(table.method == "non_vfil") & table.success.astype(bool)]
     rows = []
@@ -88,7 +93,12 @@ def error_table(table: pd.DataFrame) -> pd.DataFrame:
             "|e| iteration 1": float(e1[both].mean()) if len(both) else math.nan,
             "|e| last iteration": float(eN[both].mean()) if len(both) else math.nan,
             "paired trials": len(both), "trials": d.trial.nunique(),
+            "|e| iteration 1, all": float(e1.mean()) if len(e1) else math.nan,
+            "trials at iteration 1": len(e1),
+            "|e| last iteration, all": float(eN.mean()) if len(eN) else math.nan,
+            "trials at last iteration": len(eN), "last iteration": last,
             "|e| non-VFIL": float((b.f_cmd - b.f_res).abs().mean()) if len(b) else math.nan,
+            "non-VFIL trials": b.trial.nunique(),
         })  # fmt: skip
     out = pd.DataFrame(rows)
     if len(out):
@@ -168,6 +178,46 @@ def _hz(x: float) -> str:
     return f"{x:.3f} Hz" if math.isfinite(x) else "n/a"
 
 
+def _change(reduction: float) -> str:
+    """``"a 66 % reduction"``, or ``"the error 149 % larger"`` for a negative one."""
+    if not math.isfinite(reduction):
+        return ""
+    return (
+        f"a {reduction:.0f} % reduction"
+        if reduction >= 0
+        else f"the error {-reduction:.0f} % larger"
+    )
+
+
+def _error_line(r: pd.Series) -> str:
+    """One setting of :func:`error_table`: the all-trial errors with their n, and the paired
+    ones beside them where the pairing leaves trials out."""
+    red = r["reduction (%)"]
+    n1, nN, n, last = (int(r["trials at iteration 1"]), int(r["trials at last iteration"]),
+                       int(r.trials), int(r["last iteration"]))  # fmt: skip
+    paired, both = _change(red), int(r["paired trials"])
+    line = f"* **{r.f_cmd:g} Hz, {r.condition}**: "
+    if both == n1 == nN:
+        line += (
+            f"plain VFIL (iteration 1) errs by {_hz(r['|e| iteration 1'])}, VFILC's iteration "
+            f"{last} by {_hz(r['|e| last iteration'])}, over the same {both} of {n} trials"
+            + (f", {paired}" if paired else "")
+        )
+    else:
+        all_red = reduction(r["|e| iteration 1, all"], r["|e| last iteration, all"])
+        line += (
+            f"plain VFIL (iteration 1) errs by {_hz(r['|e| iteration 1, all'])} over {n1} of "
+            f"{n} trials, VFILC's iteration {last} by {_hz(r['|e| last iteration, all'])} over "
+            f"{nN}"
+            + (f" ({_change(all_red)})" if math.isfinite(all_red) else "")
+            + f"; paired over the {both} trials that reached both, "
+            f"{_hz(r['|e| iteration 1'])} to {_hz(r['|e| last iteration'])}"
+            + (f", {paired}" if paired else "")
+        )
+    nb = int(r["non-VFIL trials"])
+    return line + f"; non-VFIL errs by {_hz(r['|e| non-VFIL'])} ({nb} trials)."
+
+
 def findings(task: str, table: pd.DataFrame) -> str:
     """The chapter's "what this shows" as Markdown, every number computed from ``table``."""
     check_task(task)
@@ -178,17 +228,13 @@ def findings(task: str, table: pd.DataFrame) -> str:
     out = []
     # 1. the error, first to last iteration, basic gains
     for _, r in err[err.gain_set == "basic"].iterrows():
-        red = r["reduction (%)"]
-        line = (
-            f"* **{r.f_cmd:g} Hz, {r.condition}**: plain VFIL (iteration 1) errs by "
-            f"{_hz(r['|e| iteration 1'])}, VFILC's last iteration by "
-            f"{_hz(r['|e| last iteration'])} (paired over {r['paired trials']} of {r.trials} "
-            "trials"
-        )
-        line += f", a {red:.0f} % reduction)" if math.isfinite(red) else ")"
-        line += f"; non-VFIL errs by {_hz(r['|e| non-VFIL'])}."
-        out.append(line)
-    text = "**The error over the iterations** (basic gains):\n\n" + "\n".join(out)
+        out.append(_error_line(r))
+    text = (
+        "**The error over the iterations** (basic gains; the mean over every trial that "
+        "succeeded at an iteration, and, where fewer trials reached the last iteration than "
+        "the first, beside it the figures paired over the trials that reached both):\n\n"
+        + "\n".join(out)
+    )
     # 2. trials that reached their last iteration
     short = reach[reach["reached last iteration"] < reach.trials]
     if short.empty:
@@ -254,31 +300,100 @@ def findings(task: str, table: pd.DataFrame) -> str:
 def _plain(v: float, unit: str) -> str:
     if not math.isfinite(v):
         return "n/a"
+    if unit == "count":
+        return f"{v:.0f}"
     return f"{v:.0f} %" if unit == "%" else f"{v:.3g} {unit}"
+
+
+def _points(ours: float, paper: float) -> str:
+    d = ours - paper
+    return f"{abs(d):.1f} points {'above' if d > 0 else 'below'}"
+
+
+#: a rate or percentage departs from the paper's when more than this many points off it
+RATE_POINTS: float = 10.0
+
+#: any other number departs when off the paper's by more than this share of it ...
+RELATIVE: float = 0.25
+
+#: ... or of these, for a paper's value near zero (per unit; 1 for any other unit)
+FLOOR: dict[str, float] = {"Hz": 0.02}
+
+
+def departure_rule() -> str:
+    """The rule :func:`departures` lists a row by, as the page states it."""
+    floors = ", ".join(f"{v:g} {u}" for u, v in FLOOR.items())
+    return (
+        f"a rate or percentage (a success rate, an error reduction) more than "
+        f"{RATE_POINTS:g} points from the paper's; a count of failures the paper gives "
+        "before a number of successes, as the share of the attempts that failed so, by the "
+        f"same {RATE_POINTS:g} points; any other number off by more than "
+        f"{100 * RELATIVE:.0f} % of the paper's value (and by at least {floors}, or 1 in "
+        "its unit); and every row of ours that cannot be computed"
+    )
+
+
+def _interval(r) -> str:
+    lo, hi = getattr(r, "ci_low", math.nan), getattr(r, "ci_high", math.nan)
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return ""
+    return f" [{lo:.0f}, {hi:.0f}]" if r.unit == "%" else f" [{lo:.3g}, {hi:.3g}]"
+
+
+def _departure(r) -> str | None:
+    """The line for one row of :func:`vfilc.book.paper.compare`, None where it does not
+    depart (:func:`departure_rule`)."""
+    p, o = float(r.paper), float(r.ours)
+    pr, orr = float(getattr(r, "paper_rate", math.nan)), float(getattr(r, "ours_rate", math.nan))
+    head = f"* {r.setting}, {r.metric}: paper {_plain(p, r.unit)}"  # fmt: skip
+    if math.isfinite(pr) and math.isfinite(orr):  # a count before N successes, as rates
+        if abs(orr - pr) <= RATE_POINTS:
+            return None
+        return (
+            f"{head}, {pr:.0f} % of its attempts; ours {orr:.0f} % of our attempts, "
+            f"{_points(orr, pr)} ({r.basis})."
+        )
+    if not math.isfinite(o):
+        return f"{head}, ours n/a ({r.basis})."
+    if r.unit == "%":
+        if abs(o - p) <= RATE_POINTS:
+            return None
+        gap = f", {_points(o, p)}"
+    else:
+        if abs(o - p) <= RELATIVE * max(abs(p), FLOOR.get(r.unit, 1.0)):
+            return None
+        gap = ""
+    return f"{head}, ours {_plain(o, r.unit)}{_interval(r)}{gap} ({r.basis})."
 
 
 def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
     """Where this run departs from the paper, and what in the run explains it, as Markdown.
 
-    ``cmp`` is :func:`vfilc.book.paper.compare`'s table.  A row departs where ours is off the
-    paper's by more than a quarter of it (or of 0.02 Hz, for errors near zero), or where
-    ours could not be computed; each is listed with what ours rests on.  The explanations
-    below the list are computed from ``table``: the fastest motion the plant made at the
-    extrapolated command, the references the ILC asked for there, and the failures."""
+    ``cmp`` is :func:`vfilc.book.paper.compare`'s table.  Which rows are listed is printed
+    with the list (:func:`departure_rule`).  Rates and percentages are judged in points, by
+    :data:`RATE_POINTS` = 10: a share of the paper's value would let a success rate of 90 %
+    fall to 70 % (the failures tripled) unlisted while a reduction near zero departed at
+    any noise.  Ten points lies well past chance for a rate over the attempts a task runs (a
+    binomial standard error at 85 % is 2 points over 300 attempts and 5 points over 50; the
+    bootstrap interval in the table beside it says how wide ours is), and one attempt in ten
+    is a difference a reader of a robot experiment would not call the same result.  A
+    count the paper gives "before N successes", which ours is not unless we
+    ran N, is set beside ours as the rate of failed attempts on both sides, the paper's
+    count over its count plus N.  Other numbers (Hz, g, counts) are judged by their share
+    of the paper's value, :data:`RELATIVE`, with a floor (:data:`FLOOR`) for values near
+    zero.  The explanations below the list are computed from ``table``: the fastest motion
+    the plant made at the extrapolated command, the references the ILC asked for there,
+    and the failures."""
     spec = check_task(task)
     rows = cmp[(cmp.task == spec.name) & np.isfinite(cmp.paper.astype(float))]
-    out = []
-    for r in rows.itertuples():
-        p, o = float(r.paper), float(r.ours)
-        scale = max(abs(p), 0.02 if r.unit == "Hz" else 1.0)
-        if math.isfinite(o) and abs(o - p) <= 0.25 * scale:
-            continue
-        out.append(
-            f"* {r.setting}, {r.metric}: paper {_plain(p, r.unit)}, ours "
-            f"{_plain(o, r.unit)} ({r.basis})."
-        )
-    text = "**Where this run departs from the paper:**\n\n"
-    text += "\n".join(out) if out else "* nowhere by more than a quarter of the paper's value."
+    out = [line for r in rows.itertuples() if (line := _departure(r)) is not None]
+    rest = len(rows) - len(out)
+    within = f"; the other {rest} {'lies' if rest == 1 else 'lie'} within these bounds"
+    text = (
+        f"**Where this run departs from the paper.** Listed: {departure_rule()}. "
+        f"{len(out)} of the task's {len(rows)} rows are listed{within if rest else ''}.\n\n"
+    )
+    text += "\n".join(out) if out else "* nowhere."
     f_hi = max(spec.trial_freqs)
     vf = table[(table.method == "vfilc") & np.isclose(table.f_cmd, f_hi)]
     ok = vf[vf.success.astype(bool)]
