@@ -83,3 +83,24 @@ def test_per_iteration_bars_span_the_trials_and_name_a_smaller_n():
     assert all(lo >= 0 for lo, _ in spans)
     assert [a.get_text() for a in ax.texts] == ["2"]  # iteration 2 rests on 2 of 3 trials
     plt.close(fig)
+
+
+def test_single_trial_points_are_hollow_and_the_caption_counts_them():
+    from vfilc.book.plots import counts_caption, plot_abs_error_per_iteration, point_counts
+
+    rows = [(0, 1, 1.30, True), (1, 1, 1.38, True), (0, 2, 1.39, True), (1, 2, 0.0, False)]
+    df = pd.DataFrame([{"condition": "c", "f_cmd": 1.4, "trial": t, "iteration": i,
+                        "f_res": f, "success": ok} for t, i, f, ok in rows])  # fmt: skip
+    pc = point_counts(df)
+    assert pc[["iteration", "n", "ran"]].values.tolist() == [[1, 2, 2], [2, 1, 2]]
+    assert counts_caption(df) == (
+        "each point the mean over the trials that succeeded at its iteration, of the 2 trials "
+        "its setting ran; 1 of the 2 points rest on fewer, their number beside them, and 1 on "
+        "a single trial, drawn hollow and without a bar"
+    )
+    fig, ax = plt.subplots()
+    plot_abs_error_per_iteration(ax, df)
+    hollow = [ln for ln in ax.get_lines() if ln.get_markerfacecolor() == "white"]
+    assert len(hollow) == 1 and list(hollow[0].get_xdata()) == [2]
+    assert [a.get_text() for a in ax.texts] == ["1"]
+    plt.close(fig)

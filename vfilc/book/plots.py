@@ -18,6 +18,8 @@ from matplotlib.axes import Axes
 __all__ = [
     "COLORS",
     "per_iteration_stats",
+    "point_counts",
+    "counts_caption",
     "plot_frequency_per_iteration",
     "plot_abs_error_per_iteration",
     "figure_grid",
@@ -63,6 +65,54 @@ def _groups(df: pd.DataFrame, by: str | None) -> list[tuple[str, pd.DataFrame]]:
     return [(str(k), d) for k, d in df.groupby(by, sort=False)]
 
 
+def _ran(d: pd.DataFrame) -> int:
+    """The trials a group ran (one condition's trial numbers apart from another's)."""
+    return int(d.groupby([c for c in ("condition", "trial") if c in d]).ngroups)
+
+
+def point_counts(
+    df: pd.DataFrame, by: str | None = None, panel: Sequence[str] = ("f_cmd", "condition")
+) -> pd.DataFrame:
+    """One row per point a per-iteration figure draws (panel, group, iteration): ``n``, the
+    successful trials its mean rests on, and ``ran``, the trials its setting ran."""
+    keys = [c for c in panel if c in df]
+    rows = []
+    for pk, dp in df.groupby(keys, sort=True) if keys else [((), df)]:
+        for name, d in _groups(dp, by):
+            ran = _ran(d)
+            for it, n in per_iteration_stats(d)["n"].items():
+                rows.append({"panel": pk, "group": name, "iteration": int(it), "n": int(n),
+                             "ran": ran})  # fmt: skip
+    return pd.DataFrame(rows, columns=["panel", "group", "iteration", "n", "ran"])
+
+
+def counts_caption(
+    df: pd.DataFrame, by: str | None = None, panel: Sequence[str] = ("f_cmd", "condition")
+) -> str:
+    """What the points of a per-iteration figure rest on, computed from ``df`` for its
+    caption: how many trials each setting ran, how many points rest on fewer (their number
+    is printed beside them) and how many on a single trial (drawn hollow, without a bar)."""
+    pc = point_counts(df, by, panel)
+    if pc.empty:
+        return "no point has a successful attempt behind it"
+    lo, hi = int(pc.ran.min()), int(pc.ran.max())
+    ran = f"{lo}" if lo == hi else f"{lo} to {hi}"
+    fewer, one = int((pc.n < pc.ran).sum()), int((pc.n == 1).sum())
+    text = f"each point the mean over the trials that succeeded at its iteration, of the {ran} "
+    text += "trials its setting ran"
+    if fewer:
+        text += f"; {fewer} of the {len(pc)} points rest on fewer, their number beside them"
+    else:
+        text += f"; all {len(pc)} points rest on every trial"
+    if one:
+        text += (
+            f", and {one} on a single trial, drawn hollow and without a bar"
+            if one < len(pc)
+            else ", a single trial each, drawn hollow and without a bar"
+        )
+    return text
+
+
 def _draw(
     ax: Axes, df: pd.DataFrame, value: str, by: str | None, order: Sequence[str] | None
 ) -> None:
@@ -89,7 +139,13 @@ def _draw(
             color=color,
             label=name or None,
         )
-        ran = int(d.groupby([c for c in ("condition", "trial") if c in d]).ngroups)
+        ran = _ran(d)
+        # a point on one trial has no spread to show: drawn hollow, so that a missing bar
+        # does not read as agreeing trials
+        one = st[st["n"] == 1]
+        if len(one):
+            ax.plot(one.index + shift, one["mean"], "o", ms=6, mfc="white", mec=color,
+                    zorder=3)  # fmt: skip
         for it, row in st.iterrows():
             if int(row["n"]) < ran:
                 ax.annotate(f"{int(row['n'])}", (it + shift, row["max"]), fontsize=6,
