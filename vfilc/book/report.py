@@ -328,8 +328,8 @@ def departure_rule() -> str:
         f"{RATE_POINTS:g} points from the paper's; a count of failures the paper gives "
         "before a number of successes, as the share of the attempts that failed so, by the "
         f"same {RATE_POINTS:g} points; any other number off by more than "
-        f"{100 * RELATIVE:.0f} % of the paper's value (and by at least {floors}, or 1 in "
-        "its unit); and every row of ours that cannot be computed"
+        f"{100 * RELATIVE:.0f} % of the paper's value, or of {floors} (1 in any other unit) "
+        "where the paper's is smaller; and every row of ours that cannot be computed"
     )
 
 
