@@ -103,7 +103,7 @@ def counts_caption(
     if fewer:
         text += f"; {fewer} of the {len(pc)} points rest on fewer, their number beside them"
     else:
-        text += f"; all {len(pc)} points rest on every trial"
+        text += f"; all {len(pc)} points rest on all of them"
     if one:
         text += (
             f", and {one} on a single trial, drawn hollow and without a bar"
