@@ -576,7 +576,7 @@ def test_a_trials_stored_name_survives_moving_the_data_folder(tmp_path, monkeypa
     def spec(root, model="m.pt", traj="wiping"):
         paths = {"model_path": str(root / "models" / model),
                  "trajectory_dir": str(root / "results" / "trajectories" / traj)}  # fmt: skip
-        return TrialSpec(**GOOD_SPEC, **paths)
+        return TrialSpec(**{**GOOD_SPEC, **paths})
 
     a, b = tmp_path / "a", tmp_path / "b"
     monkeypatch.setattr(config, "DATA_DIR", a)
