@@ -23,13 +23,14 @@ from vfilc.runs.experiment import run_iteration  # noqa: E402
 from vfilc.runs.scaling import SwingModel  # noqa: E402
 from vfilc.sim.tasks import make_task  # noqa: E402
 
-#: (label, file suffix, function name) of the parts reported, by own time
+#: (label, file suffix, function names, own time only) of the parts reported; the others by
+#: cumulative time
 PARTS = (
-    ("mj_step (physics)", "", "mj_step"),
-    ("controller + servos (compiled)", "loop.py", "_autonomous_tick"),
-    ("task checks (compiled)", "tasks/base.py", "_task_tick"),
-    ("model steps", "experiment.py", "step"),
-    ("the loop itself", "loop.py", "autonomous_episode"),
+    ("mj_step (physics)", "", ("mj_step",), False),
+    ("controller + servos (compiled)", "loop.py", ("_autonomous_tick",), False),
+    ("task checks (compiled kernel)", "tasks/base.py", ("check",), False),
+    ("model steps", "experiment.py", ("step",), False),
+    ("the loop itself", "loop.py", ("run_episode", "act", "clock"), True),
 )
 
 
@@ -56,12 +57,11 @@ def main(task: str = "wiping") -> None:
     total = sum(tt for (_, _, _), (_, _, tt, _, _) in stats.items())
     print(f"{task} at {f} Hz: {it.failure or f'f_res {it.f_res:.3f} Hz'}; {what}")
     print(f"profiled wall time {total:.2f} s for {it.trajectory[-1, 0]:.1f} s simulated")
-    for label, suffix, name in PARTS:
-        own = "tottime" if name == "autonomous_episode" else "cumtime"
+    for label, suffix, names, own in PARTS:
         val = sum(
-            (tt if own == "tottime" else ct)
+            (tt if own else ct)
             for (file, _, func), (_, _, tt, ct, _) in stats.items()
-            if (name in func if not suffix else func == name and file.endswith(suffix))
+            if (names[0] in func if not suffix else func in names and file.endswith(suffix))
         )
         print(f"  {label:<32} {val:6.2f} s  {100 * val / total:5.1f} %")
 

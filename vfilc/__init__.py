@@ -19,7 +19,7 @@ this table, never one below (``tests/test_layers.py`` fails the build when one d
 | sim | vfilc.sim.robot | the MuJoCo CRANE-X7 leader and follower (J3 locked), servos, bus |
 | sim | vfilc.sim.control | DOB, RFOB and four-channel bilateral control at 500 Hz |
 | sim | vfilc.sim.operator | the simulated human operator holding the leader |
-| sim | vfilc.sim.loop | the per-tick loop: model step, controller, servos, physics, task checks |
+| sim | vfilc.sim.loop | the one episode loop, `run_episode`: the operator or the model as leader |
 | sim | vfilc.sim.tasks | a task's scene by name: ``make_task(task, condition, mode, seed)`` |
 | sim | vfilc.sim.tasks.trajectory | the hand's kinematics and the operator's phase trajectory |
 | sim | vfilc.sim.tasks.kernel | the per-tick task checks, compiled: grasp lock, work, faults |

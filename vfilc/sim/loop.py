@@ -1,4 +1,4 @@
-"""The per-tick loop of every simulation, in one place and in one order.
+"""The per-tick loop of every simulation: one function, :func:`run_episode`, in one order.
 
 A control period (2 ms, one ``mj_step``) always runs the same steps:
 
@@ -12,6 +12,15 @@ A control period (2 ms, one ``mj_step``) always runs the same steps:
 4. **task checks** -- the task's grasp rule, the start of its work and the simulation's own
    faults, from the scene's sensors (:meth:`vfilc.sim.tasks.TaskEnv.tick`), apart from the physics
    as dm_control keeps a Task apart from its Physics.
+
+What differs between a demonstration and an autonomous run is the leader's side alone (steps
+1-3a): :class:`OperatorHand` (the operator's hand on the leader arm, four-channel bilateral
+control) or :class:`ModelDrive` (the follower alone on a leader's references, e.g. the learned
+model at its own clock).  What ends an episode is the task's (step 4,
+:meth:`vfilc.sim.tasks.base.TaskEnv.period_check`, the speed limit included): a demonstration
+keeps its first failure and goes on, as an operator would; an autonomous run stops there.
+The scene-only runs of the robot chapter and the tests (:func:`run_bilateral`,
+:func:`run_autonomous`) use the same loop with no task.
 
 The arithmetic of steps 2-4 runs in compiled kernels (numba); what is left in Python per
 period is this loop itself, and the model's steps at its own, slower, clock.
@@ -39,10 +48,15 @@ from vfilc.sim.control import (
     ControlParams,
     follower_step,
 )
-from vfilc.sim.robot import BilateralScene, FollowerScene, _drive, contact_torque
-from vfilc.sim.tasks.kernel import task_tick
+from vfilc.sim.robot import BilateralScene, FollowerScene, contact_torque, drive_servos
 
 __all__ = [
+    "run_episode",
+    "Episode",
+    "Leader",
+    "OperatorHand",
+    "ModelDrive",
+    "SourceDrive",
     "OperatorLike",
     "BilateralLog",
     "operator_targets",
@@ -90,7 +104,7 @@ def _autonomous_tick(
     st, enc, adr, ref, p, gt, log, k, t, qvel, sidx, sconst, ctrl, hits
 ):  # pragma: no cover - compiled  # noqa: E501
     """Steps 2 and 3a of a period: the follower's controller (logging what it saw: t, θ, ω,
-    τ^res) and the servos (:func:`vfilc.sim.robot._drive`).  Returns the controller's limit
+    τ^res) and the servos (:func:`vfilc.sim.robot.drive_servos`).  Returns the controller's limit
     onsets."""
     flags = follower_step(st, enc, adr, ref, p, gt)
     log[k, 0] = t
@@ -98,12 +112,249 @@ def _autonomous_tick(
         log[k, 1 + i] = st[TH, i]
         log[k, 8 + i] = st[OM, i]
         log[k, 15 + i] = st[RES, i]
-    _drive(st[CMD : CMD + 1], qvel, sidx[0], sidx[1], sconst[0], sconst[1], sconst[2, 0] > 0.0,
-           ctrl, hits)  # fmt: skip
+    drive_servos(st[CMD : CMD + 1], qvel, sidx[0], sidx[1], sconst[0], sconst[1],
+                 sconst[2, 0] > 0.0, ctrl, hits)  # fmt: skip
     return flags
 
 
-# --- bilateral control ---------------------------------------------------------------------
+# --- the episode loop ----------------------------------------------------------------------
+
+
+class Leader(Protocol):
+    """The leader's side of an episode: steps 1 to 3a of every period.
+
+    :meth:`start` builds the controller (:attr:`controller`) on the scene of the episode;
+    :meth:`clock` gives the time of a period; :meth:`act` runs the references, the controller
+    and the servos (and whatever the side logs before the physics steps) and returns the
+    follower's speed-limit onsets of that period (a bit mask; 0 where the controller's own
+    monitor keeps them); :attr:`after`, if not ``None``, runs after the task's checks.
+    """
+
+    controller: BilateralController | AutonomousController
+    after: Callable[[int, float], None] | None
+
+    def start(self, env, n_ticks: int) -> None: ...  # pragma: no cover
+
+    def clock(self, k: int) -> float: ...  # pragma: no cover
+
+    def act(self, k: int, t: float) -> int: ...  # pragma: no cover
+
+
+#: The task's checks after a period: ``check(t, speed_onsets) -> failure`` ('' if none).
+PeriodCheck = Callable[[float, int], str]
+
+
+@dataclass
+class Episode:
+    """What :func:`run_episode` produced; the leader keeps what it logged."""
+
+    ticks: int  #: periods run
+    failure: str  #: the first per-period failure, '' if none
+    failure_t: float  #: its period's time (NaN if none)
+    controller: BilateralController | AutonomousController
+    states: np.ndarray | None = None  #: (frames, nq) float32 qpos every ``record_every`` ticks
+
+
+class _SceneOnly:
+    """A scene without a task: nothing is checked, nothing ends the episode early."""
+
+    ends_on_failure = False
+
+    def __init__(self, scene: BilateralScene | FollowerScene) -> None:
+        self.scene = scene
+
+    def period_check(self, controller) -> PeriodCheck | None:
+        return None
+
+
+def _period_check(env, controller) -> PeriodCheck | None:
+    """The task's own :meth:`~vfilc.sim.tasks.base.TaskEnv.period_check`; for a stand-in task
+    that has only ``tick()`` (the tests'), its speed limit (if its criteria have it) and then
+    ``tick()``."""
+    own = getattr(env, "period_check", None)
+    if own is not None:
+        return own(controller)
+    speed = "speed_limit" in env.spec.failure_criteria
+    tick = env.tick
+
+    def check(t: float, onsets: int) -> str:
+        if speed and onsets:
+            return "speed_limit"
+        return tick()
+
+    return check
+
+
+def run_episode(env, leader: Leader, n_ticks: int, *, record_every: int = 0) -> Episode:
+    """``n_ticks`` control periods of ``env``'s scene with ``leader`` on the leader's side.
+
+    Per period: the time (:meth:`Leader.clock`); the state kept every ``record_every`` ticks
+    (videos); steps 1-3a (:meth:`Leader.act`); ``mj_step``; the task's checks (step 4,
+    ``env.period_check(controller)``); the leader's :attr:`~Leader.after`.  The first failure
+    is kept; the episode ends there when ``env.ends_on_failure`` (an autonomous run), and
+    goes on otherwise (a demonstration: the operator keeps moving).
+    """
+    scene = env.scene
+    m, d = scene.model, scene.data
+    leader.start(env, n_ticks)
+    ctrl = leader.controller
+    check = _period_check(env, ctrl)
+    ends = getattr(env, "ends_on_failure", True)
+    clock, act, after = leader.clock, leader.act, leader.after
+    step = mujoco.mj_step
+    failure, failure_t, k = "", float("nan"), -1
+    states: list[np.ndarray] = []
+    qpos = d.qpos
+    with np.errstate(all="ignore"):
+        for k in range(n_ticks):
+            t = clock(k)
+            if record_every and k % record_every == 0:
+                states.append(qpos.astype(np.float32))
+            onsets = act(k, t)  # 1. references, 2. controller, 3a. servos
+            step(m, d)  # 3b. physics
+            if check is not None:  # 4. task checks
+                why = check(t, onsets)
+                if why and not failure:
+                    failure, failure_t = why, t
+                    if ends:
+                        break
+            if after is not None:
+                after(k, t)
+    ctrl.sync_monitor()
+    kept = np.stack(states) if states else None
+    return Episode(k + 1, failure, failure_t, ctrl, kept)
+
+
+# --- the operator's side: bilateral control ------------------------------------------------
+
+
+class OperatorHand:
+    """The operator's hand on the leader arm under four-channel bilateral control.
+
+    The hand is an impedance toward the operator's target trajectory, acting on the leader's
+    learned joints through ``qfrc_applied`` from the leader's *true* state (it holds the
+    arm); ``operator=None`` leaves the leader alone.  The period's time is MuJoCo's clock.
+    Subclasses log: :meth:`record` runs after the hand, before ``mj_step``.
+    """
+
+    after: Callable[[int, float], None] | None = None
+
+    def __init__(
+        self,
+        operator: OperatorLike | None,
+        params: ControlParams = SIM_PARAMS,
+        controller: BilateralController | None = None,
+    ) -> None:
+        self.operator = operator
+        self.params = params
+        self._given = controller  #: runs on instead of a new one (its state carries over)
+
+    def start(self, env, n_ticks: int) -> None:
+        scene = env.scene
+        self.scene, self._d = scene, scene.data
+        given = self._given
+        self.controller = given if given is not None else BilateralController(scene, self.params)
+        self._servos = scene.servos
+        lead = scene.leader
+        self._lq, self._ld = np.array(lead.qpos), np.array(lead.dof)
+        if self.operator is not None:
+            self._thd, self._omd = operator_targets(self.operator, n_ticks)
+            self._k_h = np.asarray(self.operator.stiffness)
+            self._b_h = np.asarray(self.operator.damping)
+
+    def clock(self, k: int) -> float:
+        return self._d.time
+
+    def act(self, k: int, t: float) -> int:
+        d = self._d
+        cmd = self.controller.step(t)  # 2. controller (its monitor keeps the limit onsets)
+        self._servos.apply(cmd)  # 3a. servos ...
+        if self.operator is not None:  # ... and the operator's hand on the leader
+            _hand(d.qpos, d.qvel, self._lq, self._ld, self._thd[k], self._omd[k], self._k_h,
+                  self._b_h, d.qfrc_applied)  # fmt: skip
+        self.record(k, t)
+        return 0
+
+    def record(self, k: int, t: float) -> None:
+        """What the side logs of period ``k`` before ``mj_step`` (nothing here)."""
+
+
+class _DemoHand(OperatorHand):
+    """A demonstration's log: per side and joint θ, ω, τ^res as the controller saw them, the
+    task's metrics after each period and ``on_tick(env, t)``."""
+
+    def __init__(self, operator, params, metric_names, on_tick) -> None:
+        super().__init__(operator, params)
+        self.metric_names = tuple(metric_names)
+        self.on_tick = on_tick
+
+    def start(self, env, n_ticks: int) -> None:
+        super().start(env, n_ticks)
+        self.env = env
+        self.times = np.empty(n_ticks)
+        self.signals = np.empty((n_ticks, 2 * _N * 3))
+        self.metrics = np.empty((n_ticks, len(self.metric_names)))
+        self.after = self._after
+
+    def record(self, k: int, t: float) -> None:
+        lo, fo = self.controller.leader, self.controller.follower
+        row = self.signals[k]
+        row[0:21:3] = lo.theta
+        row[1:21:3] = lo.omega
+        row[2:21:3] = lo.tau_res
+        row[21:42:3] = fo.theta
+        row[22:42:3] = fo.omega
+        row[23:42:3] = fo.tau_res
+
+    def _after(self, k: int, t: float) -> None:
+        if self.metric_names:
+            mt = self.env.metrics()
+            self.metrics[k] = [mt[n] for n in self.metric_names]
+        self.times[k] = t
+        if self.on_tick is not None:
+            self.on_tick(self.env, t)
+
+
+class _BilateralRecorder(OperatorHand):
+    """The robot chapter's log (:class:`BilateralLog`): every ``log_every``-th period, the
+    sensed and the true signals of both arms."""
+
+    def __init__(self, operator, params, log_every: int, true_contact: bool, controller) -> None:
+        super().__init__(operator, params, controller)
+        self.log_every = log_every
+        self.true_contact = true_contact
+        self.rows: list[tuple] = []
+
+    def record(self, k: int, t: float) -> None:
+        if k % self.log_every:
+            return
+        m, d, ctrl = self.scene.model, self._d, self.controller
+        lead, fol = self.scene.leader, self.scene.follower
+        lo, fo = ctrl.leader, ctrl.follower
+        zero = np.zeros(_N)
+        ext_f = -contact_torque(m, d, fol) if self.true_contact and d.ncon else zero
+        tau_h = d.qfrc_applied[self._ld] if self.operator is not None else zero
+        self.rows.append(
+            (
+                t,
+                lo.theta.copy(),
+                fo.theta.copy(),
+                lo.omega.copy(),
+                fo.omega.copy(),
+                lo.tau_res.copy(),
+                fo.tau_res.copy(),
+                lo.tau_cmd.copy(),
+                fo.tau_cmd.copy(),
+                d.qpos[self._lq],
+                d.qpos[list(fol.qpos)],
+                d.qvel[self._ld],
+                d.qvel[list(fol.dof)],
+                -tau_h,
+                ext_f,
+                d.qpos[lead.locked_qpos],
+                d.qpos[fol.locked_qpos],
+            )  # fmt: skip
+        )
 
 
 @dataclass
@@ -150,56 +401,19 @@ def run_bilateral(
     The operator, if any, acts on the leader's learned joints through ``qfrc_applied``; it
     reads the leader's true state (it holds the arm).  Every ``log_every``-th period is
     logged; ``true_contact=False`` skips the (costly) true contact torque of the follower.
+    ``controller`` runs on instead of a new one (its state carries over).
     """
-    m, d = scene.model, scene.data
+    m = scene.model
     if abs(m.opt.timestep - params.dt) > 1e-12:
         raise ConfigError(f"model timestep {m.opt.timestep} != control period {params.dt}")
-    ctrl = controller if controller is not None else BilateralController(scene, params)
+    hand = _BilateralRecorder(operator, params, log_every, true_contact, controller)
     n = int(round(duration / params.dt))
-    lead, fol = scene.leader, scene.follower
-    lq, ld = np.array(lead.qpos), np.array(lead.dof)
-    fq, fd = list(fol.qpos), list(fol.dof)
-    if operator is not None:
-        thd, omd = operator_targets(operator, n)
-        k_h, b_h = np.asarray(operator.stiffness), np.asarray(operator.damping)
-    rows: list[tuple] = []
-    zero = np.zeros(_N)
-    for k in range(n):
-        t = d.time
-        cmd = ctrl.step(t)  # 2. controller
-        scene.servos.apply(cmd)  # 3. plant: servos ...
-        if operator is not None:  # ... and the operator's hand on the leader
-            _hand(d.qpos, d.qvel, lq, ld, thd[k], omd[k], k_h, b_h, d.qfrc_applied)
-        if k % log_every == 0:
-            lo, fo = ctrl.leader, ctrl.follower
-            ext_f = -contact_torque(m, d, fol) if true_contact and d.ncon else zero
-            tau_h = d.qfrc_applied[ld] if operator is not None else zero
-            rows.append(
-                (
-                    t,
-                    lo.theta.copy(),
-                    fo.theta.copy(),
-                    lo.omega.copy(),
-                    fo.omega.copy(),
-                    lo.tau_res.copy(),
-                    fo.tau_res.copy(),
-                    lo.tau_cmd.copy(),
-                    fo.tau_cmd.copy(),
-                    d.qpos[lq],
-                    d.qpos[fq],
-                    d.qvel[ld],
-                    d.qvel[fd],
-                    -tau_h,
-                    ext_f,
-                    d.qpos[lead.locked_qpos],
-                    d.qpos[fol.locked_qpos],
-                )  # fmt: skip
-            )
-        mujoco.mj_step(m, d)
+    ep = run_episode(_SceneOnly(scene), hand, n)
+    rows = hand.rows
     cols = list(zip(*rows, strict=True)) if rows else [[] for _ in range(17)]
     arr = [np.asarray(c, dtype=float) for c in cols]
-    log = BilateralLog(*arr, limits=ctrl.sync_monitor().summary())
-    return log, ctrl
+    log = BilateralLog(*arr, limits=ep.controller.sync_monitor().summary())
+    return log, ep.controller
 
 
 @dataclass
@@ -225,56 +439,21 @@ def bilateral_episode(
     on_tick: Callable[[object, float], None] | None = None,
     record_every: int = 0,
 ) -> DemoEpisode:
-    """``n_ticks`` periods of a task under bilateral control with the operator on the leader.
+    """``n_ticks`` periods of a task under bilateral control with the operator on the leader
+    (:func:`run_episode` with :class:`OperatorHand`).
 
-    Per period: the operator's hand, the controller, the servos, ``mj_step``, the task's
+    Per period: the controller, the servos, the operator's hand, ``mj_step``, the task's
     checks (the first per-tick failure is recorded, the run goes on), the task's metrics.
     ``on_tick(env, t)`` is called after each period (e.g. to render); with ``record_every``
     the whole state (``qpos``) is kept every that many ticks, before the period (videos).
     """
-    scene = env.scene
-    m, d = scene.model, scene.data
-    ctrl = BilateralController(scene, params)
-    lead = scene.leader
-    lq, ld = np.array(lead.qpos), np.array(lead.dof)
-    thd, omd = operator_targets(operator, n_ticks)
-    k_h, b_h = np.asarray(operator.stiffness), np.asarray(operator.damping)
-    times = np.empty(n_ticks)
-    sig = np.empty((n_ticks, 2 * _N * 3))
-    met = np.empty((n_ticks, len(metric_names)))
-    failure, failure_t = "", float("nan")
-    lo, fo = ctrl.leader, ctrl.follower
-    states: list[np.ndarray] = []
-    for k in range(n_ticks):
-        t = d.time
-        if record_every and k % record_every == 0:
-            states.append(d.qpos.astype(np.float32))
-        cmd = ctrl.step(t)  # 2. controller
-        scene.servos.apply(cmd)  # 3. plant: servos and the hand on the leader
-        _hand(d.qpos, d.qvel, lq, ld, thd[k], omd[k], k_h, b_h, d.qfrc_applied)
-        row = sig[k]
-        row[0:21:3] = lo.theta
-        row[1:21:3] = lo.omega
-        row[2:21:3] = lo.tau_res
-        row[21:42:3] = fo.theta
-        row[22:42:3] = fo.omega
-        row[23:42:3] = fo.tau_res
-        mujoco.mj_step(m, d)
-        why = env.check_failure(t, fo.theta, ctrl.monitor)  # 4. task checks
-        if why and not failure:
-            failure, failure_t = why, t
-        if metric_names:
-            mt = env.metrics()
-            met[k] = [mt[n] for n in metric_names]
-        times[k] = t
-        if on_tick is not None:
-            on_tick(env, t)
-    ctrl.sync_monitor()
-    kept = np.stack(states) if states else None
-    return DemoEpisode(times, sig, met, failure, failure_t, ctrl, kept)
+    hand = _DemoHand(operator, params, metric_names, on_tick)
+    ep = run_episode(env, hand, n_ticks, record_every=record_every)
+    return DemoEpisode(hand.times, hand.signals, hand.metrics, ep.failure, ep.failure_t,
+                       ep.controller, ep.states)  # fmt: skip
 
 
-# --- autonomous runs -----------------------------------------------------------------------
+# --- the follower alone: autonomous runs ---------------------------------------------------
 
 
 class LeaderLike(Protocol):
@@ -287,6 +466,59 @@ class LeaderLike(Protocol):
 
 #: Called at each model step with (the episode's log, the tick): e.g. per-cycle feedback.
 StepHook = Callable[[np.ndarray, int], None]
+
+
+class ModelDrive:
+    """The follower alone on ``leader``'s references (e.g. the learned model).
+
+    The leader steps at the ticks its ``next_tick()`` names, and its references are held in
+    between (zeroth-order hold); ``on_model_step(log, tick)`` runs before each of its steps
+    (it may retime the leader).  The controller and the servos run in one compiled call; the
+    log (:data:`TRAJECTORY_COLUMNS`) is what the controller sensed.  A period's time is
+    ``k · dt``.
+    """
+
+    after: Callable[[int, float], None] | None = None
+
+    def __init__(
+        self,
+        leader: LeaderLike,
+        params: ControlParams = SIM_PARAMS,
+        on_model_step: StepHook | None = None,
+    ) -> None:
+        self.leader = leader
+        self.params = params
+        self.on_model_step = on_model_step
+        self._dt = params.dt
+
+    def start(self, env, n_ticks: int) -> None:
+        scene: FollowerScene = env.scene
+        d, sv = scene.data, scene.servos
+        ctrl = self.controller = AutonomousController(scene, self.params)
+        self.log = np.full((n_ticks, len(TRAJECTORY_COLUMNS)), np.nan)
+        self._next = self.leader.next_tick()
+        # what the compiled step reads and writes, bound once (the arrays are views on MuJoCo's)
+        self._args = (ctrl.state, ctrl.enc, ctrl.adr_follower, ctrl.reference, ctrl.p, ctrl.gt)
+        self._servo_args = (d.qvel, sv.follower_index, sv.constants, d.ctrl, sv.hits[-1:])
+
+    def clock(self, k: int) -> float:
+        return k * self._dt
+
+    def act(self, k: int, t: float) -> int:
+        ctrl = self.controller
+        if k == self._next:  # 1. references: the model's step
+            if self.on_model_step is not None:
+                self.on_model_step(self.log, k)
+            self.leader.step(ctrl, k)
+            self._next = self.leader.next_tick()
+        st, enc, adr, ref, p, gt = self._args
+        qvel, sidx, sconst, act_ctrl, hits = self._servo_args
+        # 2. controller and 3a. servos
+        flags = _autonomous_tick(st, enc, adr, ref, p, gt, self.log, k, t, qvel, sidx, sconst,
+                                 act_ctrl, hits)  # fmt: skip
+        if flags:
+            ctrl.report(ctrl.follower, flags & 127, (flags >> 7) & 127, t)
+        return flags & 127
 
 
 @dataclass
@@ -307,72 +539,46 @@ def autonomous_episode(
     on_model_step: StepHook | None = None,
     record_every: int = 0,
 ) -> AutonomousEpisode:
-    """``n_ticks`` periods of the follower on ``leader``'s references, or until a failure.
+    """``n_ticks`` periods of the follower on ``leader``'s references, or until a failure
+    (:func:`run_episode` with :class:`ModelDrive`).
 
-    ``env`` is a task scene in autonomous mode (reset); the leader steps at the ticks its
-    ``next_tick()`` names and its references are held in between (zeroth-order hold).  A
-    task check that fails (simulation fault, lost or missed grasp) or, for the tasks whose
-    criteria have it, a joint past the velocity limit ends the episode.
-    ``on_model_step(log, tick)`` runs before each model step (it may retime the leader);
-    with ``record_every`` the whole state (``qpos``) is kept every that many ticks (videos).
+    ``env`` is a task scene in autonomous mode (reset).  A task check that fails (simulation
+    fault, lost or missed grasp) or, for the tasks whose criteria have it, a joint past the
+    velocity limit ends the episode.  ``on_model_step(log, tick)`` runs before each model
+    step (it may retime the leader); with ``record_every`` the whole state (``qpos``) is kept
+    every that many ticks (videos).
     """
-    scene: FollowerScene = env.scene
-    m, d = scene.model, scene.data
-    ctrl = AutonomousController(scene, params)
-    sv = scene.servos
-    speed_fails = "speed_limit" in env.spec.failure_criteria
-    log = np.full((n_ticks, len(TRAJECTORY_COLUMNS)), np.nan)
-    nxt = leader.next_tick()
-    # what the compiled steps read and write, bound once (the arrays are views on MuJoCo's)
-    st, enc, adr, ref, p, gt = (
-        ctrl.state,
-        ctrl.enc,
-        ctrl.adr_follower,
-        ctrl.reference,
-        ctrl.p,
-        ctrl.gt,
-    )
-    qvel, sidx, sconst, act_ctrl = d.qvel, sv.follower_index, sv.constants, d.ctrl
-    hits = sv.hits[-1:]  # the follower's row
-    compiled = hasattr(env, "tick_args")  # a task scene; stand-ins check in Python (tick)
-    if compiled:
-        ts, (a1, a2, a3, a4, a5, a6, a7, a8, a9) = env._ts, env.tick_args
-    step, dt = mujoco.mj_step, params.dt
-    failure, k = "", 0
-    states: list[np.ndarray] = []
-    qpos = d.qpos
-    with np.errstate(all="ignore"):
-        for k in range(n_ticks):
-            t = k * dt
-            if record_every and k % record_every == 0:
-                states.append(qpos.astype(np.float32))
-            if k == nxt:  # 1. references: the model's step
-                if on_model_step is not None:
-                    on_model_step(log, k)
-                leader.step(ctrl, k)
-                nxt = leader.next_tick()
-            # 2. controller and 3. servos
-            flags = _autonomous_tick(st, enc, adr, ref, p, gt, log, k, t, qvel, sidx, sconst,
-                                     act_ctrl, hits)  # fmt: skip
-            step(m, d)  # 3. physics
-            if flags:
-                ctrl.report(ctrl.follower, flags & 127, (flags >> 7) & 127, t)
-                if speed_fails and flags & 127:
-                    failure = "speed_limit"
-                    break
-            if compiled:  # 4. task checks
-                code = task_tick(ts, a1, a2, a3, a4, a5, a6, a7, a8, a9, t + dt)
-                if code:
-                    failure = env.handle(code)
-                    if failure:
-                        break
-            else:
-                failure = env.tick()
-                if failure:
-                    break
-    ctrl.sync_monitor()
-    kept = np.stack(states) if states else None
-    return AutonomousEpisode(log[: k + 1], failure, ctrl, kept)
+    drive = ModelDrive(leader, params, on_model_step)
+    ep = run_episode(env, drive, n_ticks, record_every=record_every)
+    return AutonomousEpisode(drive.log[: ep.ticks], ep.failure, ep.controller, ep.states)
+
+
+class SourceDrive:
+    """The follower alone on ``source(t) -> (θ_l, ω_l, τ_l)``, queried every period (no
+    model clock); logs the time and the sensed follower angles.  A period's time is MuJoCo's
+    clock."""
+
+    after: Callable[[int, float], None] | None = None
+
+    def __init__(self, source, params: ControlParams = SIM_PARAMS) -> None:
+        self.source = source
+        self.params = params
+
+    def start(self, env, n_ticks: int) -> None:
+        self._d, self._servos = env.scene.data, env.scene.servos
+        self.controller = AutonomousController(env.scene, self.params)
+        self.times, self.theta = np.empty(n_ticks), np.empty((n_ticks, _N))
+
+    def clock(self, k: int) -> float:
+        return self._d.time
+
+    def act(self, k: int, t: float) -> int:
+        ctrl = self.controller
+        ctrl.reference[:] = self.source(t)
+        self._servos.apply(ctrl.step(t))
+        self.times[k] = t
+        self.theta[k] = ctrl.follower.theta
+        return 0
 
 
 def run_autonomous(
@@ -383,17 +589,7 @@ def run_autonomous(
 ) -> tuple[np.ndarray, np.ndarray, AutonomousController]:
     """The follower alone on ``source(t) -> (θ_l, ω_l, τ_l)``, queried every period (no task,
     no model clock); returns (t, θ_f, controller)."""
-    m, d = scene.model, scene.data
-    ctrl = AutonomousController(scene, params)
+    drive = SourceDrive(source, params)
     n = int(round(duration / params.dt))
-    ts, th = np.empty(n), np.empty((n, _N))
-    for k in range(n):
-        t = d.time
-        ctrl.reference[:] = source(t)
-        cmd = ctrl.step(t)
-        scene.servos.apply(cmd)
-        ts[k] = t
-        th[k] = ctrl.follower.theta
-        mujoco.mj_step(m, d)
-    ctrl.sync_monitor()
-    return ts, th, ctrl
+    ep = run_episode(_SceneOnly(scene), drive, n)
+    return drive.times, drive.theta, ep.controller

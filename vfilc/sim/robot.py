@@ -52,6 +52,7 @@ __all__ = [
     "Encoders",
     "Servos",
     "servo_envelope",
+    "drive_servos",
     "ArmScene",
     "BilateralScene",
     "FollowerScene",
@@ -186,7 +187,7 @@ def servo_envelope(
 
 
 @numba.njit(cache=True)
-def _drive(cmd, qvel, dof, act, stall, slope, limits, ctrl, hits):  # pragma: no cover
+def drive_servos(cmd, qvel, dof, act, stall, slope, limits, ctrl, hits):  # pragma: no cover
     """Commanded torques -> actuator torques within each servo's envelope (``servo_envelope``);
     ``hits[a, i]`` counts the periods joint ``i`` of arm ``a`` spent against it."""
     for a in range(cmd.shape[0]):
@@ -245,12 +246,12 @@ class Servos:
         """Drive the motors with ``commands``: shape ``(n_arms, 7)``, one row per arm, or
         ``(7,)`` for the follower alone (the last arm), N·m."""
         if commands.ndim == 2:
-            _drive(commands, self._qvel, self._dof, self._act, self.stall, self._slope,
-                   self.limits, self._ctrl, self.hits)  # fmt: skip
+            drive_servos(commands, self._qvel, self._dof, self._act, self.stall,
+                         self._slope, self.limits, self._ctrl, self.hits)  # fmt: skip
         else:
             idx, hits = self.follower_index, self.hits[-1:]
-            _drive(commands.reshape(1, -1), self._qvel, idx[0], idx[1], self.stall,
-                   self._slope, self.limits, self._ctrl, hits)  # fmt: skip
+            drive_servos(commands.reshape(1, -1), self._qvel, idx[0], idx[1], self.stall,
+                         self._slope, self.limits, self._ctrl, hits)  # fmt: skip
 
     @property
     def follower_index(self) -> np.ndarray:

@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import mujoco
 import numpy as np
@@ -38,14 +38,39 @@ from vfilc.sim.robot import (
     set_posture,
 )
 from vfilc.sim.tasks.kernel import (
+    C_BODY,
+    C_CONTACT,
+    C_DOF,
+    C_FINGER_A,
+    C_FINGER_B,
     C_GRIP,
+    C_GRIP_QPOS,
+    C_HAND,
+    C_KIND,
+    C_LIMIT,
+    C_PAD_A,
+    C_PAD_B,
+    C_QADR,
+    C_RULE,
+    C_UPRIGHT,
+    C_WARN,
+    C_WORK,
     K_ENGAGE,
     K_MISSED,
     K_RELEASE,
     K_TOPPLED,
     LOCK_SLIDE,
     LOCK_WELD,
+    T_ENC,
+    T_GRASP,
+    T_GRIP_CLOSED,
+    T_MID,
+    T_RADIUS,
+    T_RELEASE,
+    T_SLIP,
     T_TOPPLE,
+    T_WORK_A,
+    T_WORK_B,
     TS_EVER,
     TS_GRASPED,
     TS_LOST,
@@ -203,8 +228,9 @@ class TaskEnv:
 
     Attributes: ``task``, ``condition``, ``mode``, ``spec`` (:class:`TaskSpec`), ``scene``
     (model, data, ``follower`` and, in ``demo`` mode, ``leader``; its ``encoders`` and
-    ``servos``), ``plant`` and ``seed``.  Call :meth:`reset` before a run,
-    :meth:`check_failure` after every ``mj_step`` and :meth:`final_failure` at the end of an
+    ``servos``), ``plant`` and ``seed``.  Call :meth:`reset` before a run; the
+    episode loop calls :meth:`period_check`'s check after every ``mj_step`` (and stops at a
+    failure where :attr:`ends_on_failure`); :meth:`final_failure` judges the end of an
     episode.
 
     What the task watches per tick comes from MuJoCo sensors added to the scene: a contact
@@ -258,35 +284,45 @@ class TaskEnv:
         else:
             jid = int(m.body_jntadr[self._bid(self.HOLD_BODY)])
             kind, limit, mid = LOCK_WELD, -1, 0.0
+        # the kernel's integer settings, by slot (vfilc.sim.tasks.kernel.C_*)
+        cfg = {
+            C_PAD_A: self._sid("grasp_pad_a"),
+            C_PAD_B: self._sid("grasp_pad_b"),
+            C_FINGER_A: self._bid("follower_finger_a"),
+            C_FINGER_B: self._bid("follower_finger_b"),
+            C_RULE: rule,
+            C_WORK: self._sid("work"),
+            C_GRIP: self.scene.encoders.follower[-1] if self.scene.encoders.delay else -1,
+            C_KIND: kind,
+            C_DOF: int(m.jnt_dofadr[jid]),
+            C_QADR: int(m.jnt_qposadr[jid]),
+            C_BODY: self._bid(self.HOLD_BODY),
+            C_CONTACT: self._sid("hold_contact"),
+            C_LIMIT: limit,
+            C_HAND: self._sid("hold_hand"),
+            C_UPRIGHT: self._sid("upright") if self.TOPPLE_BODY else -1,
+            C_GRIP_QPOS: 0 if self.scene.encoders.delay else 1,
+        }
+        assert sorted(cfg) == list(range(C_WARN))
         self._cfg = np.array(
-            [
-                self._sid("grasp_pad_a"),
-                self._sid("grasp_pad_b"),
-                self._bid("follower_finger_a"),
-                self._bid("follower_finger_b"),
-                rule,
-                self._sid("work"),
-                self.scene.encoders.follower[-1] if self.scene.encoders.delay else -1,
-                kind,
-                int(m.jnt_dofadr[jid]),
-                int(m.jnt_qposadr[jid]),
-                self._bid(self.HOLD_BODY),
-                self._sid("hold_contact"),
-                limit,
-                self._sid("hold_hand"),
-                self._sid("upright") if self.TOPPLE_BODY else -1,
-                0 if self.scene.encoders.delay else 1,
-                *(i for _, i in FATAL_WARNINGS),
-            ],
-            dtype=np.int64,
+            [cfg[i] for i in range(C_WARN)] + [i for _, i in FATAL_WARNINGS], dtype=np.int64
         )
         if not self.scene.encoders.delay:  # the gripper's angle read from qpos directly
             self._cfg[C_GRIP] = self.scene.encoders.follower[-1]
-        self._thr = np.array(
-            [GRASP_MIN_FORCE_N, 0.1, GRIP_CLOSED_RAD, lo, hi, SCENE_RADIUS_M, _ENC_RES,
-             GRASP_SLIP_N, mid, -2.0],
-            dtype=float,
-        )  # fmt: skip
+        # the kernel's float thresholds, by slot (vfilc.sim.tasks.kernel.T_*)
+        thr = {
+            T_GRASP: GRASP_MIN_FORCE_N,
+            T_RELEASE: 0.1,
+            T_GRIP_CLOSED: GRIP_CLOSED_RAD,
+            T_WORK_A: lo,
+            T_WORK_B: hi,
+            T_RADIUS: SCENE_RADIUS_M,
+            T_ENC: _ENC_RES,
+            T_SLIP: GRASP_SLIP_N,
+            T_MID: mid,
+            T_TOPPLE: -2.0,
+        }
+        self._thr = np.array([thr[i] for i in range(len(thr))], dtype=float)
         #: tilt (rad) of TOPPLE_BODY's axis beyond which it has been knocked over (the task's
         #: _setup sets it; the cosine goes to the kernel)
         self.topple_angle = math.pi
@@ -430,6 +466,39 @@ class TaskEnv:
         self._ts[TS_TOPPLE_T] = -1.0
         self.scene.servos.reset()
         self._fault = ""
+
+    @property
+    def ends_on_failure(self) -> bool:
+        """Whether the first per-period failure ends the episode: in an autonomous run it does
+        (the paper stops a failed iteration); in a demonstration the operator goes on and the
+        first failure is kept (:func:`vfilc.sim.loop.run_episode`)."""
+        return self.mode != "demo"
+
+    def period_check(self, controller) -> Callable[[float, int], str]:
+        """The task's checks after each control period, as the episode loop calls them:
+        ``check(t, speed_onsets) -> failure`` (``''`` if none), ``t`` the period's time and
+        ``speed_onsets`` the follower's speed-limit onsets in it (a bit mask).
+
+        In a demonstration, :meth:`check_failure` on the follower's sensed angles and the
+        controller's monitor.  In an autonomous run, the speed limit first (for the tasks
+        whose criteria have it: the episode ends before the task's bookkeeping of that
+        period), then the compiled bookkeeping (:func:`task_tick` at the period's end,
+        ``t + dt``) and what its code means (:meth:`handle`).
+        """
+        if self.mode == "demo":
+            fo, monitor, check = controller.follower, controller.monitor, self.check_failure
+            return lambda t, onsets: check(t, fo.theta, monitor)
+        speed = "speed_limit" in self.spec.failure_criteria
+        ts, (a1, a2, a3, a4, a5, a6, a7, a8, a9) = self._ts, self.tick_args
+        dt, handle = controller.params.dt, self.handle
+
+        def check(t: float, onsets: int) -> str:
+            if speed and onsets:
+                return "speed_limit"
+            code = task_tick(ts, a1, a2, a3, a4, a5, a6, a7, a8, a9, t + dt)
+            return handle(code) if code else ""
+
+        return check
 
     def tick(self) -> str:
         """The task's bookkeeping for the control period just simulated; returns a failure

@@ -47,6 +47,14 @@ __all__ = [
     "C_UPRIGHT",
     "C_GRIP_QPOS",
     "C_WARN",
+    "T_GRASP",
+    "T_RELEASE",
+    "T_GRIP_CLOSED",
+    "T_WORK_A",
+    "T_WORK_B",
+    "T_RADIUS",
+    "T_ENC",
+    "T_SLIP",
     "T_MID",
     "T_TOPPLE",
     "WORK_FORCE",
@@ -76,9 +84,14 @@ LOCK_SLIDE, LOCK_WELD = 0, 1
  C_WARN) = range(17)  # fmt: skip
 
 
-# Entries of the float thresholds (TaskEnv._thr): the middle of a slide lock's travel, and the
-# cosine of the tilt beyond which a standing object has been knocked over.
-T_MID, T_TOPPLE = 8, 9
+# Entries of the float thresholds (TaskEnv._thr): the pads' grasp force (N), how long the pads
+# may be off the object before the grasp is released (s), the sensed gripper angle below which
+# the fingers closed on nothing (rad), the work rule's two thresholds, the scene's radius (m),
+# the encoder's resolution (rad), the load the grasp holds before it slips (N), the middle of a
+# slide lock's travel, and the cosine of the tilt beyond which a standing object has been
+# knocked over.
+(T_GRASP, T_RELEASE, T_GRIP_CLOSED, T_WORK_A, T_WORK_B, T_RADIUS, T_ENC, T_SLIP, T_MID,
+ T_TOPPLE) = range(10)  # fmt: skip
 
 
 # What a task's work rule compares (TaskEnv.WORK_RULE): the work has started once the object
@@ -158,15 +171,15 @@ def task_tick(ts, sd, cfg, thr, xmat, qpos, qvel, qfrc_c, xpos, warn, t):
             return K_WARNING
     for b in range(1, xpos.shape[0]):
         for j in range(3):
-            if abs(xpos[b, j]) > thr[5]:
+            if abs(xpos[b, j]) > thr[T_RADIUS]:
                 return K_FLUNG
     # normal force of each pad on the object: the contact's net force along the finger's x
     fa = 0.0
     fb = 0.0
     for k in range(2):
-        adr = cfg[k]
+        adr = cfg[C_PAD_A + k]
         if sd[adr] > 0.0:
-            b = cfg[2 + k]
+            b = cfg[C_FINGER_A + k]
             f = sd[adr + 1] * xmat[b, 0] + sd[adr + 2] * xmat[b, 3] + sd[adr + 3] * xmat[b, 6]
             if k == 0:
                 fa = abs(f) + 1e-12
@@ -174,7 +187,7 @@ def task_tick(ts, sd, cfg, thr, xmat, qpos, qvel, qfrc_c, xpos, warn, t):
                 fb = abs(f) + 1e-12
     code = K_OK
     if ts[TS_GRASPED] == 0.0:
-        if fa >= thr[0] and fb >= thr[0]:
+        if fa >= thr[T_GRASP] and fb >= thr[T_GRASP]:
             ts[TS_GRASPED] = 1.0
             ts[TS_EVER] = 1.0
             ts[TS_RELEASE_T] = -1.0
@@ -184,21 +197,21 @@ def task_tick(ts, sd, cfg, thr, xmat, qpos, qvel, qfrc_c, xpos, warn, t):
             ts[TS_RELEASE_T] = -1.0
         elif ts[TS_RELEASE_T] < 0.0:
             ts[TS_RELEASE_T] = t
-        opened = ts[TS_RELEASE_T] >= 0.0 and t - ts[TS_RELEASE_T] > thr[1]
-        if opened or lock_load(sd, cfg, thr, xmat, qpos, qfrc_c) > thr[7]:
+        opened = ts[TS_RELEASE_T] >= 0.0 and t - ts[TS_RELEASE_T] > thr[T_RELEASE]
+        if opened or lock_load(sd, cfg, thr, xmat, qpos, qfrc_c) > thr[T_SLIP]:
             ts[TS_GRASPED] = 0.0
             ts[TS_LOST] = 1.0
             code = K_RELEASE
-    rule = cfg[4]
-    adr = cfg[5]
+    rule = cfg[C_RULE]
+    adr = cfg[C_WORK]
     if rule == WORK_FORCE:
         ts[TS_WORK_VALUE] = abs(sd[adr + 3]) if sd[adr] > 0.0 else 0.0
-        working = ts[TS_WORK_VALUE] > thr[3]
+        working = ts[TS_WORK_VALUE] > thr[T_WORK_A]
     elif rule == WORK_INSIDE:
         x, y, z = sd[adr], sd[adr + 1], sd[adr + 2]
-        working = z < thr[3] and math.sqrt(x * x + y * y) < thr[4]
+        working = z < thr[T_WORK_A] and math.sqrt(x * x + y * y) < thr[T_WORK_B]
     else:
-        working = sd[adr + 2] > thr[3]
+        working = sd[adr + 2] > thr[T_WORK_A]
     if ts[TS_WORK_T] < 0.0 and ts[TS_GRASPED] > 0.0 and working:
         ts[TS_WORK_T] = t
     up = cfg[C_UPRIGHT]
@@ -208,7 +221,7 @@ def task_tick(ts, sd, cfg, thr, xmat, qpos, qvel, qfrc_c, xpos, warn, t):
         if code == K_OK:
             code = K_TOPPLED
     raw = qpos[cfg[C_GRIP]] if cfg[C_GRIP_QPOS] else sd[cfg[C_GRIP]]
-    grip = round(raw / thr[6]) * thr[6]
-    if code == K_OK and ts[TS_GRASPED] == 0.0 and ts[TS_LOST] == 0.0 and grip < thr[2]:
+    grip = round(raw / thr[T_ENC]) * thr[T_ENC]
+    if code == K_OK and ts[TS_GRASPED] == 0.0 and ts[TS_LOST] == 0.0 and grip < thr[T_GRIP_CLOSED]:
         code = K_MISSED
     return code
