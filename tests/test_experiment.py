@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from vfilc.core.config import ConfigError
+from vfilc.core.config import ConfigError, check_profile
 from vfilc.runs.experiment import ModelLeader, model_step_ticks, sampling_hz
 
 
@@ -518,7 +518,7 @@ def test_run_ablation_reads_the_protocols_full_plant_trials_instead_of_running_t
         path.write_bytes(method.encode())
         models[method] = str(path)
     # the protocol has stored every VFILC trial but one, each with a failed first attempt
-    pspecs, config = _protocol_stage("wiping", check_profile_ci(), models, 0, tmp_path)
+    pspecs, config = _protocol_stage("wiping", check_profile("ci"), models, 0, tmp_path)
     store = trials_store(pspecs, tmp_path / "trials", "wiping", config)
     stored = {}
     vfilc_basic = [p for p in pspecs if p.method == "vfilc" and p.gain_set == "basic"]
@@ -558,12 +558,6 @@ def test_run_ablation_reads_the_protocols_full_plant_trials_instead_of_running_t
     run_ablation("wiping", "ci", models["vfilc"], out_dir=tmp_path / "alone", progress=False,
                  fn=fake)  # fmt: skip
     assert len(ran) == len(specs)
-
-
-def check_profile_ci():
-    from vfilc.core.config import check_profile
-
-    return check_profile("ci")
 
 
 def test_a_trials_stored_name_survives_moving_the_data_folder(tmp_path, monkeypatch):
