@@ -228,6 +228,30 @@ def test_corrupt_json_and_manifest(tmp_path):
         Store(tmp_path, "toy", "k1")
 
 
+def test_a_readonly_store_only_looks(tmp_path, table):
+    cfg = {"n": 1}
+    looking = Store.for_config(tmp_path, "toy", cfg, ["vfilc.ilc.law"], readonly=True)
+    # a stage never run: nothing is created and nothing is there
+    assert not (tmp_path / "toy").exists()
+    assert not looking.has("t") and looking.names() == [] and looking.created_utc == ""
+    with pytest.raises(StoreError, match=r"t\.parquet"):
+        looking.load_table("t")
+    for write in (lambda: looking.save_table("t", table), lambda: looking.save_json("j", 1),
+                  looking.prune_others):  # fmt: skip
+        with pytest.raises(StoreError, match="read-only"):
+            write()
+    assert list(tmp_path.iterdir()) == []
+    # a stage that ran: its results are read, its manifest still checked
+    store = Store.for_config(tmp_path, "toy", cfg, ["vfilc.ilc.law"])
+    store.save_table("t", table)
+    again = Store.for_config(tmp_path, "toy", cfg, ["vfilc.ilc.law"], readonly=True)
+    assert again.path == store.path and again.created_utc == store.created_utc
+    assert again.names() == ["t"]
+    pd.testing.assert_frame_equal(again.load("t"), table)
+    with pytest.raises(StoreError, match="config"):
+        Store(tmp_path, "toy", store.key, config={"n": 3}, readonly=True)
+
+
 def test_missing_result_and_bad_names(tmp_path):
     store = Store(tmp_path, "toy", "k1")
     with pytest.raises(StoreError, match=r"t\.parquet.*make reproduce"):

@@ -560,6 +560,21 @@ def test_run_ablation_reads_the_protocols_full_plant_trials_instead_of_running_t
     assert len(ran) == len(specs)
 
 
+def test_looking_up_the_protocols_trials_in_an_empty_data_folder_creates_nothing(tmp_path):
+    from vfilc.runs.protocol import ablation_specs, protocol_first_iterations
+
+    models = {}
+    for method in ("vfilc", "non_vfil"):
+        path = tmp_path / "models" / f"{method}.pt"
+        path.parent.mkdir(exist_ok=True)
+        path.write_bytes(method.encode())
+        models[method] = str(path)
+    specs = ablation_specs("wiping", "ci", models["vfilc"])
+    root = tmp_path / "results"
+    assert protocol_first_iterations(specs, "wiping", "ci", models, out_dir=root) == {}
+    assert not root.exists()
+
+
 def test_a_trials_stored_name_survives_moving_the_data_folder(tmp_path, monkeypatch):
     """A copied or moved data folder (VFILC_DATA=...) keeps its stored trials: the model file
     and the trajectory folder key a trial by where they lie inside the data folder."""

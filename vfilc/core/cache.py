@@ -266,6 +266,10 @@ class Store:
 
     Use :meth:`for_config` to derive the key from a configuration and the
     modules that compute the stage.
+
+    A ``readonly`` store only looks: it creates no folder and writes no manifest, an absent
+    folder holds nothing (:meth:`has` is false, :meth:`names` empty), and saving or pruning
+    raises :class:`StoreError`.  A manifest that is there is still checked.
     """
 
     def __init__(
@@ -277,6 +281,7 @@ class Store:
         config: Any = None,
         code: str | None = None,
         regenerate: str = "make reproduce",
+        readonly: bool = False,
     ) -> None:
         if not isinstance(root, (str, PurePath)):
             raise ConfigError(f"root must be a path, got {root!r}")
@@ -289,6 +294,7 @@ class Store:
         self.path = self.root / self.stage / self.key
         self.config = config
         self.code = code
+        self.readonly = bool(readonly)
         self._open_manifest()
 
     @classmethod
@@ -301,16 +307,19 @@ class Store:
         *,
         regenerate: str = "make reproduce",
         code: str | None = None,
+        readonly: bool = False,
     ) -> Store:
         """The store whose key hashes ``config`` and the source of ``modules``, or the given
-        ``code`` key (:func:`stage_code_key`)."""
+        ``code`` key (:func:`stage_code_key`); ``readonly``: only look (see :class:`Store`)."""
         modules = tuple(modules)
         if code is not None and modules:
             raise ConfigError("Store.for_config: give modules or a code key, not both")
         if code is None:
             code = code_key(*modules) if modules else None
         key = config_key({"stage": stage, "config": config, "code": code})
-        return cls(root, stage, key, config=config, code=code, regenerate=regenerate)
+        return cls(
+            root, stage, key, config=config, code=code, regenerate=regenerate, readonly=readonly
+        )
 
     # -- manifest --
 
@@ -343,6 +352,9 @@ class Store:
                 )
             self.created_utc = str(data.get("created_utc", ""))
             return
+        if self.readonly:  # nothing stored yet, and looking must not make the folder
+            self.created_utc = ""
+            return
         self.path.mkdir(parents=True, exist_ok=True)
         self.created_utc = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         data = {
@@ -363,6 +375,10 @@ class Store:
     def _file(self, name: str, ext: str) -> Path:
         return self.path / (_check_name(name, "name") + ext)
 
+    def _writable(self, what: str) -> None:
+        if self.readonly:
+            raise StoreError(f"{self.path}: {what}: this store was opened read-only")
+
     def has(self, name: str) -> bool:
         """Whether a table or a JSON result called ``name`` is stored."""
         return self._file(name, _TABLE_EXT).exists() or self._file(name, _JSON_EXT).exists()
@@ -370,6 +386,8 @@ class Store:
     def names(self) -> list[str]:
         """The names of the stored results, sorted (temporary files left out)."""
         out = set()
+        if not self.path.is_dir():  # a read-only store of a stage never run
+            return []
         for p in self.path.iterdir():
             if p.name.startswith(".") or p.name == _MANIFEST or not p.is_file():
                 continue
@@ -384,6 +402,7 @@ class Store:
         if not isinstance(df, pd.DataFrame):
             raise ConfigError(f"save_table: {name!r} must be a pandas DataFrame, got {type(df)}")
         path = self._file(name, _TABLE_EXT)
+        self._writable(f"save_table {name!r}")
         buf = io.BytesIO()
         df.to_parquet(buf)
         _atomic_write_bytes(path, buf.getvalue())
@@ -409,6 +428,7 @@ class Store:
     def save_json(self, name: str, data: Any) -> Path:
         """Write JSON-serialisable ``data`` as ``name.json`` atomically."""
         path = self._file(name, _JSON_EXT)
+        self._writable(f"save_json {name!r}")
         try:
             text = json.dumps(data, indent=2, sort_keys=True)
         except (TypeError, ValueError) as exc:
@@ -450,6 +470,7 @@ class Store:
 
         Only folders holding a manifest of this stage are touched.
         """
+        self._writable("prune_others")
         removed = []
         for p in sorted((self.root / self.stage).iterdir()):
             if p == self.path or not p.is_dir():

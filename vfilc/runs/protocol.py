@@ -162,14 +162,15 @@ def protocol_first_iterations(
     A spec is matched only by a protocol trial that is the same run: every field but
     :data:`_OUTCOME_FREE` equal (model file, seed, command, condition, gains, plant, retries),
     read from the protocol's own store, whose key holds the model files' contents and the
-    code.  Trials the protocol has not stored are left out (the caller runs them)."""
+    code.  Trials the protocol has not stored are left out (the caller runs them).  Only a
+    lookup: the store is opened read-only, so nothing is created on disk."""
     from vfilc.core.parallel import trial_name
 
     spec = check_task(task)
     prof = check_profile(profile)
     root = out_dir if out_dir is not None else DATA_DIR / "results"
     pspecs, config = _protocol_stage(spec.name, prof, model_paths, seed, root)
-    store = trials_store(pspecs, root / "trials", spec.name, config)
+    store = trials_store(pspecs, root / "trials", spec.name, config, readonly=True)
     index = {_run_fields(p): p for p in pspecs if p.method == "vfilc"}
     found: dict[int, Any] = {}
     for i, s in enumerate(specs):
@@ -281,11 +282,17 @@ def run_trials(
 
 
 def trials_store(
-    specs: Sequence[Any], folder: Path, name: str, config: dict[str, Any], *, code: str = "trials"
+    specs: Sequence[Any],
+    folder: Path,
+    name: str,
+    config: dict[str, Any],
+    *,
+    code: str = "trials",
+    readonly: bool = False,
 ) -> Any:
     """The store :func:`run_trials` keeps ``specs``' results in: ``folder/name/<key>/``, the key
     hashing ``config``, the contents of the model files the specs use and the code of stage
-    ``code``."""
+    ``code``; ``readonly`` to only look in it (:class:`vfilc.core.cache.Store`)."""
     from vfilc.core.cache import Store, stage_code_key
 
     paths = sorted({s.model_path for s in specs})
@@ -298,6 +305,7 @@ def trials_store(
         # arithmetic, not only its weights), the ILC, the frequency measure, the scenes, assets
         code=stage_code_key(code),
         regenerate=f"make reproduce (or delete {folder / name})",
+        readonly=readonly,
     )
 
 
