@@ -409,6 +409,18 @@ class TrialSpec:
         )
 
 
+#: Fields of a :class:`TrialSpec` that do not change what its attempts do: how many iterations
+#: follow (an attempt depends only on the attempts before it) and what is written to disk.
+_OUTCOME_FREE = ("n_iterations", "trajectory_dir", "record_states")
+
+
+def _run_fields(spec: TrialSpec) -> tuple[Any, ...]:
+    """The fields of ``spec`` that decide its attempts, all but :data:`_OUTCOME_FREE`, in name
+    order: two specs alike in these make the same attempts as far as the shorter one runs
+    (:func:`vfilc.runs.protocol.protocol_first_iterations` matches trials by them)."""
+    return tuple(v for k, v in sorted(vars(spec).items()) if k not in _OUTCOME_FREE)
+
+
 _PREDICTORS: dict[str, Predictor] = {}
 
 

@@ -26,7 +26,7 @@ from vfilc.core.config import (
     check_seed,
     check_task,
 )
-from vfilc.runs.experiment import TrialSpec, atomic_parquet, run_trial
+from vfilc.runs.experiment import TrialSpec, _run_fields, atomic_parquet, run_trial
 
 __all__ = [
     "protocol_specs",
@@ -127,15 +127,6 @@ def _protocol_stage(
     return specs, {"task": task, "profile": prof, "seed": seed}
 
 
-#: Fields of a :class:`TrialSpec` that do not change what its attempts do: how many iterations
-#: follow (an attempt depends only on the attempts before it) and what is written to disk.
-_OUTCOME_FREE = ("n_iterations", "trajectory_dir", "record_states")
-
-
-def _run_fields(spec: TrialSpec) -> tuple[Any, ...]:
-    return tuple(v for k, v in sorted(vars(spec).items()) if k not in _OUTCOME_FREE)
-
-
 def first_iteration(table: Any) -> Any:
     """The table a one-iteration VFILC trial gives, from the table of the same trial run for
     more iterations: its first iteration's attempts, with ``n_iterations`` 1 and ``complete``
@@ -160,10 +151,10 @@ def protocol_first_iterations(
     run and stored, as :func:`first_iteration` tables keyed by their index in ``specs``.
 
     A spec is matched only by a protocol trial that is the same run: every field but
-    :data:`_OUTCOME_FREE` equal (model file, seed, command, condition, gains, plant, retries),
-    read from the protocol's own store, whose key holds the model files' contents and the
-    code.  Trials the protocol has not stored are left out (the caller runs them).  Only a
-    lookup: the store is opened read-only, so nothing is created on disk."""
+    :data:`vfilc.runs.experiment._OUTCOME_FREE` equal (model file, seed, command, condition,
+    gains, plant, retries), read from the protocol's own store, whose key holds the model
+    files' contents and the code.  Trials the protocol has not stored are left out (the caller
+    runs them).  Only a lookup: the store is opened read-only, so nothing is created on disk."""
     from vfilc.core.parallel import trial_name
 
     spec = check_task(task)
