@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from vfilc.core.config import ConfigError
+from vfilc.core.config import ConfigError, check_profile
 from vfilc.runs.experiment import ModelLeader, model_step_ticks, sampling_hz
 
 
@@ -518,7 +518,7 @@ def test_run_ablation_reads_the_protocols_full_plant_trials_instead_of_running_t
         path.write_bytes(method.encode())
         models[method] = str(path)
     # the protocol has stored every VFILC trial but one, each with a failed first attempt
-    pspecs, config = _protocol_stage("wiping", check_profile_ci(), models, 0, tmp_path)
+    pspecs, config = _protocol_stage("wiping", check_profile("ci"), models, 0, tmp_path)
     store = trials_store(pspecs, tmp_path / "trials", "wiping", config)
     stored = {}
     vfilc_basic = [p for p in pspecs if p.method == "vfilc" and p.gain_set == "basic"]
@@ -560,10 +560,19 @@ def test_run_ablation_reads_the_protocols_full_plant_trials_instead_of_running_t
     assert len(ran) == len(specs)
 
 
-def check_profile_ci():
-    from vfilc.core.config import check_profile
+def test_looking_up_the_protocols_trials_in_an_empty_data_folder_creates_nothing(tmp_path):
+    from vfilc.runs.protocol import ablation_specs, protocol_first_iterations
 
-    return check_profile("ci")
+    models = {}
+    for method in ("vfilc", "non_vfil"):
+        path = tmp_path / "models" / f"{method}.pt"
+        path.parent.mkdir(exist_ok=True)
+        path.write_bytes(method.encode())
+        models[method] = str(path)
+    specs = ablation_specs("wiping", "ci", models["vfilc"])
+    root = tmp_path / "results"
+    assert protocol_first_iterations(specs, "wiping", "ci", models, out_dir=root) == {}
+    assert not root.exists()
 
 
 def test_a_trials_stored_name_survives_moving_the_data_folder(tmp_path, monkeypatch):
