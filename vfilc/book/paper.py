@@ -55,6 +55,8 @@ __all__ = [
     "paper_results",
     "bootstrap_tables",
     "compare",
+    "fmt_number",
+    "fmt_with_interval",
     "results_table",
 ]
 
@@ -297,19 +299,27 @@ def compare(tables: Mapping[str, pd.DataFrame], n_boot: int = N_BOOT) -> pd.Data
     return out
 
 
-def _fmt(v: float, unit: str) -> str:
+def fmt_number(v: float, unit: str) -> str:
+    """One number of :func:`compare` as the tables print it: a percentage and a count
+    whole ("81 %", "1200"), anything else to three significant digits with its unit, "n/a"
+    where it is missing."""
     if not math.isfinite(v):
         return "n/a"
+    if unit == "count":
+        return f"{v:.0f}"
     return f"{v:.0f} %" if unit == "%" else f"{v:.3g} {unit}"
 
 
-def _with_interval(v: float, lo: float, hi: float, unit: str) -> str:
+def fmt_with_interval(v: float, lo: float, hi: float, unit: str) -> str:
+    """:func:`fmt_number` with the 95 % interval in brackets, where there is one."""
     if not math.isfinite(v):
         return "n/a"
     if not (math.isfinite(lo) and math.isfinite(hi)):
-        return _fmt(v, unit)
+        return fmt_number(v, unit)
     if unit == "%":
         return f"{v:.0f} % [{lo:.0f}, {hi:.0f}]"
+    if unit == "count":
+        return f"{v:.0f} [{lo:.0f}, {hi:.0f}]"
     return f"{v:.3g} [{lo:.3g}, {hi:.3g}] {unit}"
 
 
@@ -325,7 +335,7 @@ def results_table(head: pd.DataFrame) -> str:
         lo = getattr(r, "ci_low", math.nan)
         hi = getattr(r, "ci_high", math.nan)
         rows.append(
-            f"| {r.task} | {r.setting} | {r.metric} | {_fmt(r.paper, r.unit)} | "
-            f"{_with_interval(r.ours, lo, hi, r.unit)} | {r.basis} |"
+            f"| {r.task} | {r.setting} | {r.metric} | {fmt_number(r.paper, r.unit)} | "
+            f"{fmt_with_interval(r.ours, lo, hi, r.unit)} | {r.basis} |"
         )
     return "\n".join(rows) + "\n"
