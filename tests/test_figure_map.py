@@ -248,3 +248,39 @@ def test_the_chapters_markdown_links_each_place_and_says_what_a_status_means():
     )
     assert all(f"*{s}*" in lines[-1] for s in STATUSES)
     assert "nan" not in md.lower()
+
+
+def test_the_rows_of_a_computed_comparison_are_shown_as_computed():
+    """compare() on a small wiping table: each number's row is that row of the comparison,
+    formatted, nothing computed again."""
+    from vfilc.book.paper import compare, fmt_number
+
+    def attempt(method, f_cmd, trial, iteration, f_res, failure=""):
+        return {"task": "wiping", "method": method, "condition": "h10cm", "f_cmd": f_cmd,
+                "gain_set": "basic" if method == "vfilc" else "none", "trial": trial,
+                "iteration": iteration, "attempt": 0, "n_iterations": 2, "f_ref": f_cmd,
+                "f_res": math.nan if failure else f_res, "success": not failure,
+                "failure": failure}  # fmt: skip
+
+    table = pd.DataFrame(
+        [attempt("vfilc", 1.4, k, i, f) for k, (a, b) in enumerate([(1.27, 1.38), (1.25, 1.42),
+                                                                    (1.22, 1.35)])
+         for i, f in ((1, a), (2, b))]
+        + [attempt("vfilc", 1.4, 3, 1, 1.3), attempt("vfilc", 1.4, 3, 2, 0, "speed_limit"),
+           attempt("vfilc", 0.6, 0, 1, 0.62), attempt("vfilc", 0.6, 0, 2, 0.57),
+           attempt("non_vfil", 1.4, 0, 1, 0.8), attempt("non_vfil", 1.4, 1, 1, 0.85)]
+    )  # fmt: skip
+    cmp = compare({"wiping": table}, n_boot=40)
+    nums = figure_map(cmp).iloc[len(FIGURE_MAP) :].reset_index(drop=True)
+    assert len(nums) == len(cmp) == len(paper_results())
+    for shown, r in zip(nums.to_dict("records"), cmp.itertuples(), strict=True):
+        assert shown["the paper's number"] == fmt_number(r.paper, r.unit)
+        assert shown["ours [95 % interval]"] == fmt_with_interval(
+            r.ours, r.ci_low, r.ci_high, r.unit
+        )
+        assert shown["how, or why not"].startswith(r.basis)
+        assert shown["status"] == ("computed" if math.isfinite(r.ours) else "not reproduced")
+    wiping_red = (cmp.task == "wiping") & (cmp.metric == "error reduction iteration 1 to 10")
+    k = int(wiping_red.to_numpy().nonzero()[0][0])
+    assert math.isfinite(cmp.ci_low.iloc[k]) and "[" in nums["ours [95 % interval]"][k]
+    assert (nums.status[(cmp.task == "mixing").to_numpy()] == "not reproduced").all()  # no table
