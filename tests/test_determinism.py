@@ -25,9 +25,18 @@ from vfilc.core.determinism import PIN_TRAINING_VAR, PINNED_ENV, TRAINING_ENV, U
 
 HERE = Path(__file__).resolve().parent
 
-#: what a machine with AVX-512 picks by itself (here forced, for the host's best)
+
+def _has_avx512() -> bool:
+    with open("/proc/cpuinfo") as fh:
+        flags = next(line for line in fh if line.startswith("flags")).split()
+    return {"avx512f", "avx512bw", "avx512dq", "avx512vl", "avx512cd"} <= set(flags)
+
+
+#: what this machine picks by itself (here forced, for the host's best: torch's AVX-512
+#: kernels where the CPU has them, else its AVX2 ones; asking for AVX-512 on a CPU without it
+#: ends the process on an illegal instruction once the pins are off)
 MACHINE_A = {
-    "ATEN_CPU_CAPABILITY": "avx512",
+    "ATEN_CPU_CAPABILITY": "avx512" if _has_avx512() else "avx2",
     "MKL_CBWR": "AUTO",
     "ONEDNN_MAX_CPU_ISA": "ALL",
     "NUMBA_CPU_NAME": "host",
@@ -85,12 +94,6 @@ def test_with_training_left_to_the_cpu_its_onednn_kernels_show(tmp_path):
     b = _run(tmp_path / "b", "1", {**MACHINE_B, **loose}, "--train-only")
     assert a["torch_capability"] == b["torch_capability"] == "AVX2"
     assert (a["wiping_weights"] != b["wiping_weights"]) == _has_avx512()
-
-
-def _has_avx512() -> bool:
-    with open("/proc/cpuinfo") as fh:
-        flags = next(line for line in fh if line.startswith("flags")).split()
-    return {"avx512f", "avx512bw", "avx512dq", "avx512vl", "avx512cd"} <= set(flags)
 
 
 @pytest.mark.slow
