@@ -47,6 +47,7 @@ this table, never one below (``tests/test_layers.py`` fails the build when one d
 | book | vfilc.book.report | what a run shows, computed for the chapters' text |
 | book | vfilc.book.paper | our numbers beside the paper's, with what each rests on |
 | book | vfilc.book.plots | the paper's figure kinds |
+| book | vfilc.book.task_chapter | a task chapter's run and its figures, tables and text |
 | book | vfilc.book.notebook | the chapters' parameters and their checks |
 | book | vfilc.book.checks | figures and outputs of the built chapters, checked |
 | book | vfilc.book.videos | videos published beside their pages, and the pages' videos checked |

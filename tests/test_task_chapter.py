@@ -1,0 +1,274 @@
+"""The task chapters' helper (vfilc.book.task_chapter), on small synthetic results tables.
+
+A linear plant f_res = s f_ref + b run through equation 1 gives VFILC trials like the
+protocol's, one non-VFIL attempt per trial beside them; no simulation, no model.  And the
+three task chapters share their code: what differs is the task's name and the cells only
+one task has.
+"""
+
+from __future__ import annotations
+
+import math
+
+import matplotlib
+import numpy as np
+import pandas as pd
+import pytest
+
+from vfilc.book.checks import PAPER_FIGURES
+from vfilc.book.task_chapter import (
+    GRID_FIGURES,
+    TaskChapter,
+    grasp_failures,
+    spillage_figure,
+    spillage_per_trial,
+    spillage_summary,
+    task_chapter,
+)
+from vfilc.core.config import GAIN_SETS, TASKS, ConfigError, check_profile
+from vfilc.ilc.law import run_ilc
+from vfilc.runs.experiment import ilc_violations
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def _table(task: str, trials: int = 2, n_iter: int = 3, slope: float = 0.7) -> pd.DataFrame:
+    """A results table of ``task``'s settings: VFILC on a linear plant, non-VFIL one attempt."""
+    spec = TASKS[task]
+    rows = []
+    for f_cmd in spec.trial_freqs:
+        for cond in spec.conditions:
+            for g in spec.gain_sets:
+                gains = GAIN_SETS[g]
+                for trial in range(trials):
+                    rng = np.random.default_rng([trial, len(g), len(cond)])
+
+                    def plant(f_ref, i, a, rng=rng, f_cmd=f_cmd):
+                        return slope * f_ref + f_cmd * (1 - slope * 1.1) + rng.normal(0, 0.01), ""
+
+                    for at in run_ilc(plant, f_cmd, g, n_iter):
+                        rows.append({"task": task, "method": "vfilc", "condition": cond,
+                                     "f_cmd": f_cmd, "gain_set": g, "kp": gains.kp,
+                                     "ki": gains.ki, "kd": gains.kd, "trial": trial,
+                                     "n_iterations": n_iter, **at.row()})  # fmt: skip
+            for trial in range(trials):
+                rows.append({"task": task, "method": "non_vfil", "condition": cond,
+                             "f_cmd": f_cmd, "gain_set": "none", "kp": math.nan,
+                             "ki": math.nan, "kd": math.nan, "trial": trial,
+                             "n_iterations": 1, "attempt": 0, "iteration": 1,
+                             "f_ref": f_cmd, "f_res": 0.8 * f_cmd + 0.01 * trial,
+                             "success": True, "failure": ""})  # fmt: skip
+    t = pd.DataFrame(rows)
+    t["complete"] = True
+    if task == "mixing":
+        t["spillage_g"] = 0.5
+    trials = t.groupby(["method", "condition", "f_cmd", "gain_set", "trial"]).ngroups
+    t.attrs.update(trials_run=0, trials_reused=int(trials))
+    return t
+
+
+def _chapter(task: str, table: pd.DataFrame | None = None, seconds=None) -> TaskChapter:
+    return TaskChapter(task, check_profile("ci"), _table(task) if table is None else table, seconds)
+
+
+# --- the run's summary, equation 1, attempts and failures ---------------------------------
+
+
+def test_summary_counts_attempts_trials_and_what_was_reused():
+    ch = _chapter("shaking")
+    t = ch.table
+    trials = 2 * 2 * 2 * 2  # commands x conditions x methods x trials (one gain set)
+    first, second = ch.summary().split("\n")
+    assert first == f"{len(t)} attempts ({len(t)} successful) in {trials} trials"
+    assert second == f"all {trials} trials reused from cache"
+    t2 = t.copy()
+    t2.attrs.update(trials_run=3, trials_reused=13)
+    assert (
+        _chapter("shaking", t2, seconds=61.4)
+        .summary()
+        .endswith("3 trials run in 61 s, 13 reused from cache")
+    )
+
+
+def test_equation_check_finds_a_reference_equation_1_does_not_give():
+    ch = _chapter("wiping")
+    assert ch.equation_check() == "Every recorded $f^{ref}$ follows equation 1."
+    t = ch.table.copy()
+    at = t.index[(t.method == "vfilc") & (t.iteration == 2)][0]
+    t.loc[at, "f_ref"] += 0.1
+    text = _chapter("wiping", t).equation_check()
+    assert text.startswith("**Deviations from equation 1:**\n\n* ")
+    assert text.count("\n* ") == len(ilc_violations(t)) >= 1
+
+
+def test_attempts_failures_and_trials_out_of_retries():
+    ch = _chapter("mixing")
+    assert len(ch.failures()) == 0 and ch.incomplete_trials() == 0
+    t = ch.table.copy()
+    bad = (t.method == "non_vfil") & (t.f_cmd == 1.0) & (t.condition == "salt")
+    t.loc[bad, ["success", "failure"]] = [False, "no_mixing_15s"]
+    t.loc[bad & (t.trial == 0), "complete"] = False
+    ch = _chapter("mixing", t)
+    counts = ch.attempts()
+    assert list(counts.columns) == ["attempts", "successes", "success rate (%)"]
+    assert counts.index.names == ["method", "f_cmd", "condition"]
+    row = counts.loc[("non_vfil", 1.0, "salt")]
+    assert (row.attempts, row.successes, row["success rate (%)"]) == (2, 0, 0.0)
+    assert counts.loc[("vfilc", 1.0, "salt"), "success rate (%)"] == 100.0
+    fails = ch.failures()
+    assert fails.index.tolist() == [("non_vfil", 1.0, "salt", "no_mixing_15s")]
+    assert fails.attempts.tolist() == [2]
+    assert ch.incomplete_trials() == 1
+
+
+def test_findings_are_the_reports():
+    from vfilc.book.report import findings
+
+    ch = _chapter("wiping")
+    assert ch.findings() == findings("wiping", ch.table)
+
+
+# --- the per-iteration figures -----------------------------------------------------------
+
+
+def test_grid_figures_cite_the_papers_figure_of_their_task():
+    for task, figs in GRID_FIGURES.items():
+        assert PAPER_FIGURES[figs["f"]].startswith(f"real motion frequencies in the {task}")
+        assert PAPER_FIGURES[figs["e"]].startswith(f"absolute frequency errors in the {task}")
+    assert set(GRID_FIGURES) == set(TASKS)
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_frequency_and_error_figures_have_a_panel_per_command_and_condition(task):
+    spec = TASKS[task]
+    ch = _chapter(task)
+    fig, caption = ch.frequency_figure()
+    axes = fig.get_axes()
+    assert len(axes) == len(spec.trial_freqs) * len(spec.conditions)
+    titles = [ax.get_title() for ax in axes]
+    assert titles == [f"{f} Hz, {c}" for f in spec.trial_freqs for c in spec.conditions]
+    for ax, f in zip(axes, np.repeat(spec.trial_freqs, len(spec.conditions)), strict=True):
+        red = [ln for ln in ax.get_lines() if ln.get_color() == "red" and ln.get_ls() == "--"]
+        assert red and all(ln.get_ydata()[0] == f for ln in red)  # the command
+        labels = ax.get_legend_handles_labels()[1]
+        assert "non-VFIL" in labels and set(spec.gain_sets) <= set(labels)
+    plt.close(fig)
+    assert caption.startswith(f"Real motion frequency per iteration in the {task} task at ")
+    assert caption.endswith(f"Cf. the paper's Fig. {GRID_FIGURES[task]['f']}.")
+    assert "the command as the red dashes" in caption
+    assert ("one colour per gain set" in caption) == (len(spec.gain_sets) > 1)
+    assert f"({ch.non_vfil.trial.nunique()} trials per setting)" in caption
+    fig, caption = ch.error_figure()
+    assert all(ax.get_ylim()[0] == 0.0 for ax in fig.get_axes())  # an error axis from 0
+    plt.close(fig)
+    assert caption.startswith("Absolute frequency error per iteration")
+    assert caption.endswith(f"Cf. the paper's Fig. {GRID_FIGURES[task]['e']}.")
+    assert "red dashes" not in caption
+
+
+def test_a_panel_without_a_successful_vfilc_iteration_says_so():
+    t = _table("shaking")
+    none = (t.method == "vfilc") & (t.f_cmd == 2.0) & (t.condition == "water25ml")
+    t.loc[none, ["success", "failure"]] = [False, "no_shaking_15s"]
+    fig, _ = _chapter("shaking", t).frequency_figure()
+    assert fig.get_axes()[3].get_title() == "2.0 Hz, water25ml: no successful VFILC iteration"
+    plt.close(fig)
+
+
+def test_the_wiping_caption_reads_as_the_chapter_wrote_it():
+    """The caption the wiping chapter had before the helper, from the same counts."""
+    ch = _chapter("wiping")
+    from vfilc.book.plots import counts_caption
+
+    _, caption = ch.frequency_figure()
+    plt.close("all")
+    assert caption == (
+        "Real motion frequency per iteration in the wiping task at 0.6 and 1.4 Hz (rows) with "
+        "h10cm and h15cm (columns), one colour per gain set: VFILC (its first iteration is "
+        "plain VFIL) with bars from the lowest to the highest trial, "
+        f"{counts_caption(ch.vfilc, 'gain_set')}; the non-VFIL baseline (2 trials per "
+        "setting) as the grey dotted line (mean) and band (lowest to highest), the command as "
+        "the red dashes. Cf. the paper's Fig. 10."
+    )
+
+
+# --- one trial up close ------------------------------------------------------------------
+
+
+def test_one_trial_draws_the_first_and_last_attempts_from_the_trajectories(tmp_path):
+    t = _table("wiping")
+    spec = TASKS["wiping"]
+    f_hi, cond = max(spec.trial_freqs), spec.conditions[0]
+    folder = tmp_path / "trajectories" / "wiping"
+    folder.mkdir(parents=True)
+    for method, gain in (("vfilc", "basic"), ("non_vfil", "none")):
+        rows = t[(t.method == method) & (t.f_cmd == f_hi) & (t.condition == cond)
+                 & (t.trial == 0) & (t.gain_set == gain)]  # fmt: skip
+        traj = pd.concat(
+            pd.DataFrame(
+                {
+                    "iteration": r.iteration,
+                    "attempt": r.attempt,
+                    "t": [0.0, 0.1, 0.2],
+                    "follower_j2_q": [0.0, 0.1 * r.iteration, 0.0],
+                }
+            )  # fmt: skip
+            for r in rows.itertuples()
+        )
+        traj.to_parquet(folder / f"wiping_{method}_{cond}_{f_hi:g}Hz_{gain}_t0.parquet")
+    fig, caption = _chapter("wiping", t).one_trial(results_dir=tmp_path)
+    (ax,) = fig.get_axes()
+    labels = [ln.get_label() for ln in ax.get_lines()]
+    assert len(labels) == 3  # VFILC's first and last, the one non-VFIL attempt
+    assert labels[0].startswith("vfilc iteration 1 attempt 0: f_res ")
+    assert labels[1].startswith("vfilc iteration 3 attempt 0: f_res ")
+    assert labels[2] == "non_vfil iteration 1 attempt 0: f_res 1.12 Hz"
+    assert ax.get_lines()[1].get_ydata()[1] == pytest.approx(0.3)
+    assert ax.get_title() == "1.4 Hz, h10cm" and ax.get_ylabel() == "j2 angle (rad)"
+    plt.close(fig)
+    assert caption.startswith("The measuring joint j2 in trial 0 at 1.4 Hz with h10cm: ")
+    assert caption.endswith("There is no counterpart in the paper.")
+
+
+# --- what only one task shows ------------------------------------------------------------
+
+
+def test_spillage_is_summed_per_trial_and_drawn_per_setting():
+    t = _table("mixing")
+    t.loc[(t.method == "vfilc") & (t.trial == 1), "spillage_g"] = 2.0
+    sp = spillage_per_trial(t)
+    assert list(sp.columns) == ["method", "condition", "f_cmd", "trial", "spilled per trial (g)"]
+    assert len(sp) == 2 * 2 * 2 * 2
+    per = sp.set_index(["method", "condition", "f_cmd", "trial"])["spilled per trial (g)"]
+    assert per[("vfilc", "salt", 0.5, 1)] == pytest.approx(2.0 * 3)  # three attempts
+    assert per[("non_vfil", "salt", 0.5, 1)] == pytest.approx(0.5)
+    summary = spillage_summary(sp)
+    assert summary.loc[("vfilc", "salt", 0.5), "mean"] == pytest.approx((1.5 + 6.0) / 2)
+    assert summary.loc[("vfilc", "salt", 0.5), "max"] == pytest.approx(6.0)
+    fig, caption = spillage_figure(sp)
+    (ax,) = fig.get_axes()
+    ticks = [tk.get_text() for tk in ax.get_xticklabels()]
+    assert ticks[0] == "non-VFIL\nsalt\n0.5 Hz" and ticks[-1] == "VFILC\nsalt_sugar\n1 Hz"
+    assert len(ticks) == 8 and ax.get_ylim()[0] == 0.0
+    plt.close(fig)
+    assert "16 trials" in caption and "Cf. the paper's Fig. 14" in caption
+
+
+def test_grasp_failures_count_only_the_grasps():
+    t = _table("shaking")
+    t.loc[t.index[:3], ["success", "failure"]] = [False, "grasp_failure"]
+    t.loc[t.index[3], ["success", "failure"]] = [False, "grasp_lost"]
+    t.loc[t.index[4], ["success", "failure"]] = [False, "no_shaking_15s"]
+    g = grasp_failures(t)
+    assert g.index.names == ["method", "f_cmd", "condition", "failure"]
+    assert sorted(g.attempts.tolist()) == [1, 3]
+    assert set(g.index.get_level_values("failure")) == {"grasp_failure", "grasp_lost"}
+    assert len(grasp_failures(_table("shaking"))) == 0
+
+
+def test_task_chapter_refuses_a_task_or_profile_before_any_work():
+    with pytest.raises(ConfigError, match="unknown task 'stirring'"):
+        task_chapter("stirring", "ci")
+    with pytest.raises(ConfigError, match="unknown profile 'huge'"):
+        task_chapter("wiping", "huge")
