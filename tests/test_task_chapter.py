@@ -9,8 +9,10 @@ one task has.
 from __future__ import annotations
 
 import math
+import re
 
 import matplotlib
+import nbformat
 import numpy as np
 import pandas as pd
 import pytest
@@ -31,6 +33,8 @@ from vfilc.runs.experiment import ilc_violations
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+CHAPTERS = {"wiping": "06_wiping", "mixing": "07_mixing", "shaking": "08_shaking"}
 
 
 def _table(task: str, trials: int = 2, n_iter: int = 3, slope: float = 0.7) -> pd.DataFrame:
@@ -272,3 +276,28 @@ def test_task_chapter_refuses_a_task_or_profile_before_any_work():
         task_chapter("stirring", "ci")
     with pytest.raises(ConfigError, match="unknown profile 'huge'"):
         task_chapter("wiping", "huge")
+
+
+# --- the three chapters' notebooks share their code ---------------------------------------
+
+
+def _code(task: str) -> list[str]:
+    from vfilc.book.notebook import NOTEBOOKS
+
+    nb = nbformat.read(NOTEBOOKS / f"{CHAPTERS[task]}.ipynb", as_version=4)
+    return [c.source for c in nb.cells if c.cell_type == "code"]
+
+
+def test_the_task_chapters_differ_in_their_task_and_own_cells_only():
+    def common(task):
+        # a cell only this task has imports what only it uses from the helper
+        own = re.compile(r"from vfilc\.book\.task_chapter import (spillage|grasp)")
+        cells = [c for c in _code(task) if not own.search(c)]
+        return [c.replace(task, "TASK").replace(CHAPTERS[task][:2], "NN") for c in cells]
+
+    wiping = common("wiping")
+    assert any('task_chapter("TASK", profile' in c for c in wiping)
+    for task in ("mixing", "shaking"):
+        assert common(task) == wiping, task
+    assert len(_code("mixing")) == len(wiping) + 2  # spillage: figure and table
+    assert len(_code("shaking")) == len(wiping) + 1  # grasp failures
