@@ -20,6 +20,7 @@ __all__ = [
     "per_iteration_stats",
     "point_counts",
     "counts_caption",
+    "describe_counts",
     "plot_frequency_per_iteration",
     "plot_abs_error_per_iteration",
     "figure_grid",
@@ -92,13 +93,20 @@ def counts_caption(
     """What the points of a per-iteration figure rest on, computed from ``df`` for its
     caption: how many trials each setting ran, how many points rest on fewer (their number
     is printed beside them) and how many on a single trial (drawn hollow, without a bar)."""
-    pc = point_counts(df, by, panel)
+    return describe_counts(point_counts(df, by, panel))
+
+
+def describe_counts(pc: pd.DataFrame, *, at: str = "its iteration") -> str:
+    """The caption's account of a figure's points from their counts ``pc`` (one row per
+    point drawn, with ``n``, the trials it rests on, and ``ran``, the trials its setting
+    ran): :func:`counts_caption`'s text, for any figure drawn by :func:`_spread_points`;
+    ``at`` is what a point stands for ("its iteration", "its command and stage")."""
     if pc.empty:
         return "no point has a successful attempt behind it"
     lo, hi = int(pc.ran.min()), int(pc.ran.max())
     ran = f"{lo}" if lo == hi else f"{lo} to {hi}"
     fewer, one = int((pc.n < pc.ran).sum()), int((pc.n == 1).sum())
-    text = f"each point the mean over the trials that succeeded at its iteration, of the {ran} "
+    text = f"each point the mean over the trials that succeeded at {at}, of the {ran} "
     text += "trials its setting ran"
     if fewer:
         text += f"; {fewer} of the {len(pc)} points rest on fewer, their number beside them"
@@ -113,6 +121,48 @@ def counts_caption(
     return text
 
 
+def _spread_points(
+    ax: Axes,
+    x: Sequence[float],
+    st: pd.DataFrame,
+    ran: int | Sequence[int],
+    color: str | None,
+    label: str | None,
+) -> None:
+    """Means at ``x`` with bars from the lowest to the highest trial (``st``: ``mean``,
+    ``min``, ``max``, ``n``), a hollow marker where a point rests on one trial and its ``n``
+    beside it where fewer than ``ran`` trials are behind it.  A point with ``n = 0`` (NaN
+    mean) is a gap in the line and nothing else."""
+    x = np.asarray(x, dtype=float)
+    mean = st["mean"].to_numpy(dtype=float)
+    top = st["max"].to_numpy(dtype=float)
+    n = st["n"].to_numpy()
+    ran = np.broadcast_to(np.asarray(ran), n.shape)
+    # the spread the mean rests on: the lowest to the highest trial (never below zero
+    # for an error, unlike a standard deviation), and n where fewer trials than the
+    # setting ran succeeded at that point
+    ax.errorbar(
+        x,
+        mean,
+        yerr=[mean - st["min"].to_numpy(dtype=float), top - mean],
+        marker="o",
+        ms=4,
+        capsize=2,
+        lw=1.2,
+        color=color,
+        label=label,
+    )
+    # a point on one trial has no spread to show: drawn hollow, so that a missing bar
+    # does not read as agreeing trials
+    one = n == 1
+    if one.any():
+        ax.plot(x[one], mean[one], "o", ms=6, mfc="white", mec=color, zorder=3)
+    for xi, ni, ri, yi in zip(x, n, ran, top, strict=True):
+        if 0 < int(ni) < int(ri):
+            ax.annotate(f"{int(ni)}", (xi, yi), fontsize=6, color=color, xytext=(0, 2),
+                        textcoords="offset points", ha="center", va="bottom")  # fmt: skip
+
+
 def _draw(
     ax: Axes, df: pd.DataFrame, value: str, by: str | None, order: Sequence[str] | None
 ) -> None:
@@ -124,33 +174,7 @@ def _draw(
     for gi, (name, d) in enumerate(groups):
         st = per_iteration_stats(d, value)
         shift = (gi - (len(groups) - 1) / 2) * width / max(1, len(groups))
-        color = COLORS.get(name)
-        # the spread the mean rests on: the lowest to the highest trial (never below zero
-        # for an error, unlike a standard deviation), and n where fewer trials than the
-        # setting ran succeeded at that iteration
-        ax.errorbar(
-            st.index + shift,
-            st["mean"],
-            yerr=[st["mean"] - st["min"], st["max"] - st["mean"]],
-            marker="o",
-            ms=4,
-            capsize=2,
-            lw=1.2,
-            color=color,
-            label=name or None,
-        )
-        ran = _ran(d)
-        # a point on one trial has no spread to show: drawn hollow, so that a missing bar
-        # does not read as agreeing trials
-        one = st[st["n"] == 1]
-        if len(one):
-            ax.plot(one.index + shift, one["mean"], "o", ms=6, mfc="white", mec=color,
-                    zorder=3)  # fmt: skip
-        for it, row in st.iterrows():
-            if int(row["n"]) < ran:
-                ax.annotate(f"{int(row['n'])}", (it + shift, row["max"]), fontsize=6,
-                            color=color, xytext=(0, 2), textcoords="offset points",
-                            ha="center", va="bottom")  # fmt: skip
+        _spread_points(ax, st.index + shift, st, _ran(d), COLORS.get(name), name or None)
     ax.set_xlabel("iteration")
     iters = sorted(df["iteration"].unique())
     if iters:
