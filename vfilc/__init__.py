@@ -46,6 +46,7 @@ this table, never one below (``tests/test_layers.py`` fails the build when one d
 | media | vfilc.media.clips | the book's clips: which demonstration and trial each shows |
 | book | vfilc.book.report | what a run shows, computed for the chapters' text |
 | book | vfilc.book.paper | our numbers beside the paper's, with what each rests on |
+| book | vfilc.book.beyond | what the chapter past the paper shows, computed from its trials |
 | book | vfilc.book.plots | the paper's figure kinds |
 | book | vfilc.book.notebook | the chapters' parameters and their checks |
 | book | vfilc.book.checks | figures and outputs of the built chapters, checked |

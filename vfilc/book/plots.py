@@ -8,7 +8,7 @@ statistics, as they are left out of the ILC.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -30,6 +30,10 @@ __all__ = [
     "plot_extrapolation_curve",
     "plot_success_rate",
     "plot_stability_map",
+    "LAW_COLORS",
+    "plot_cycle_errors",
+    "POINT_STYLE",
+    "plot_operating_points",
 ]
 
 #: one colour per group (gain set or method), stable across chapters
@@ -337,6 +341,64 @@ def plot_stability_map(ax: Axes, smap: pd.DataFrame, *, vmax: float = 1.6):
     ax.set_xlabel("plant slope $s$")
     ax.set_ylabel("gain scale $c$")
     return cs
+
+
+#: the per-cycle figure's laws (:data:`vfilc.book.beyond.LAWS`) and their colours
+LAW_COLORS: dict[str, str] = {
+    "per iteration (eq. 1)": COLORS["vfilc"],
+    "per cycle": COLORS["per_cycle"],
+}
+
+
+def plot_cycle_errors(
+    ax: Axes, curves: Mapping[str, pd.DataFrame], *, title: str | None = None
+) -> Axes:
+    """The mean error of the n-th executed motion cycle, one line per law
+    (:func:`vfilc.book.beyond.cycle_error_curves` of one task: law -> ``mean`` by ``n``)."""
+    for law, st in curves.items():
+        ax.plot(st.index, st["mean"], color=LAW_COLORS.get(law), lw=1.2, label=law)
+    ax.set_xlabel("cycles executed in the trial")
+    ax.set_ylabel("mean $|f^{cmd} - 1/T_k|$ (Hz)")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+#: how each task's operating points are drawn on the stability map: marker, colour and the
+#: gain scale c they are drawn at (apart, so that the tasks' points do not hide each other)
+POINT_STYLE: dict[str, tuple[str, str, float]] = {
+    "wiping": ("o", "#e41a1c", 1.12),
+    "mixing": ("s", "#ff7f00", 1.0),
+    "shaking": ("^", "w", 0.88),
+}
+
+
+def plot_operating_points(ax: Axes, points: pd.DataFrame) -> Axes:
+    """Operating points on a stability map (:func:`plot_stability_map`): a white dashed line
+    at c = 1, and per task (:data:`POINT_STYLE`) each point at its measured slope with two
+    standard errors, filled where its trials converged and open where not.
+
+    ``points``: rows of :func:`vfilc.book.beyond.operating_points` (``task, slope, slope_se,
+    observed``), one gain set's.
+    """
+    ax.axhline(1.0, color="w", ls="--", lw=1)
+    for task, d in points.groupby("task"):
+        marker, color, y = POINT_STYLE[task]
+        conv = (d.observed == "converged").to_numpy()
+        for mask, face in ((conv, color), (~conv, "none")):
+            ax.errorbar(
+                d.slope[mask],
+                np.full(mask.sum(), y),
+                xerr=2 * d.slope_se[mask],
+                fmt=marker,
+                mfc=face,
+                mec=color,
+                ecolor=color,
+                ms=5,
+                lw=0.8,
+                label=task if face != "none" else None,
+            )
+    return ax
 
 
 def plot_scaling(ax: Axes, table: pd.DataFrame) -> Axes:

@@ -1,0 +1,386 @@
+"""What chapter 10 shows, computed in :mod:`vfilc.book.beyond` (issue 18: out of the notebook),
+and its extrapolation figure drawn as the task chapters' figures are (issue 19).
+
+The stability predictions are checked on a stand-in plant with a known slope, against
+spectral radii computed by hand: ``|1 - s Ki|`` for a pure integral law, the roots of the
+characteristic polynomial of equation 1's error recursion written out from its coefficients
+otherwise, and the basic gains' root -1 at ``s = 1`` (``z^3 - 0.75 z + 0.25 = (z - 0.5)^2
+(z + 1)``).  The rest runs on tables small enough to count by hand.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+from vfilc.book.beyond import (  # noqa: E402
+    LAWS,
+    cycle_error_curves,
+    cycle_errors,
+    d_filter_summary,
+    d_filter_trials,
+    extrapolation_curves,
+    following_lines,
+    operating_points,
+    per_cycle_commands,
+    per_cycle_lines,
+    per_cycle_summary,
+    protocol_cycles,
+    stability_agreement,
+    stacked,
+    trial_counts,
+)
+from vfilc.core.config import GAIN_SETS, ConfigError, Gains  # noqa: E402
+from vfilc.ilc.extrapolation import extrapolation_grid, extrapolation_summary  # noqa: E402
+from vfilc.ilc.law import run_ilc  # noqa: E402
+
+GRID = tuple(np.round(np.arange(0.5, 1.51, 0.1), 2))
+
+
+def _linear_plant(slope: float, intercept: float, noise: float, seed: int):
+    """``f_res = slope f_ref + intercept`` plus noise drawn afresh for every call."""
+
+    def make_plant(method, f_cmd, trial):
+        def plant(f_ref, iteration, attempt):
+            key = [seed, int(round(100 * f_cmd)), trial, iteration, attempt, len(method)]
+            e = np.random.default_rng(key).normal(0.0, noise) if noise else 0.0
+            return slope * f_ref + intercept + e, ""
+
+        return plant
+
+    return make_plant
+
+
+def _rho_by_hand(g: Gains, s: float, a: float | None = None) -> float:
+    """The largest root of ``z^3 - a1 z^2 - a2 z - a3`` with equation 1's coefficients (those
+    of the filtered D term where ``a`` is given), by numpy's polynomial roots."""
+    if a is None:
+        a1 = 1 - s * (g.kp + g.ki + g.kd)
+        a2 = s * (g.kp + 2 * g.kd)
+        a3 = -s * g.kd
+    else:
+        a1 = 1 + a - s * (g.kp + g.ki + (1 - a) * g.kd)
+        a2 = s * (g.kp + a * (g.kp + g.ki) + 2 * (1 - a) * g.kd) - a
+        a3 = -s * (a * g.kp + (1 - a) * g.kd)
+    return float(np.max(np.abs(np.roots([1.0, -a1, -a2, -a3]))))
+
+
+# --- the stability predictions -----------------------------------------------------------
+
+
+def test_hand_computed_radii_themselves():
+    """The hand formulas, on cases whose roots are known in closed form."""
+    basic = GAIN_SETS["basic"]  # 0.25, 0.5, 0.25
+    # s = 1: z^3 - 0.75 z + 0.25 = (z - 0.5)^2 (z + 1): the stability limit, a sign flip
+    np.testing.assert_allclose(sorted(np.roots([1.0, 0.0, -0.75, 0.25]).real), [-1, 0.5, 0.5])
+    assert _rho_by_hand(basic, 1.0) == pytest.approx(1.0, abs=1e-6)
+    # a pure integral law: e_{i+1} = (1 - s Ki) e_i, the other two roots zero
+    assert _rho_by_hand(Gains(0.0, 0.5, 0.0), 0.6) == pytest.approx(0.7, abs=1e-12)
+
+
+def test_operating_points_recover_the_slope_and_their_radii_are_the_hand_computed_ones():
+    s, b = 0.6, 0.1
+    grid = extrapolation_grid(_linear_plant(s, b, 0.003, 1), GRID, 3, 8)
+    attempts, _ = extrapolation_curves({"wiping": grid})
+    integral = Gains(0.0, 0.5, 0.0)
+    pts = operating_points(attempts, {"basic": GAIN_SETS["basic"], "integral": integral})
+    assert set(pts.task) == {"wiping"} and len(pts) == 2 * len(GRID)
+    assert np.all(np.abs(pts.slope - s) < 4 * pts.slope_se + 1e-9)
+    assert pts.slope_se.max() < 0.05
+    for _, r in pts[pts["gain set"] == "integral"].iterrows():
+        assert r.rho == pytest.approx(abs(1 - 0.5 * r.slope), abs=1e-9)
+        assert r.predicted == "converges"  # |1 - 0.3| = 0.7, far from the limit
+    for _, r in pts[pts["gain set"] == "basic"].iterrows():
+        assert r.rho == pytest.approx(_rho_by_hand(GAIN_SETS["basic"], r.slope), abs=1e-9)
+    # only the gain set the trials ran carries what they did
+    assert pts[pts["gain set"] == "integral"].observed.isna().all()
+    assert pts[pts["gain set"] == "basic"].observed.notna().all()
+
+
+def test_an_operating_point_at_the_basic_gains_limit_has_radius_one():
+    """A noise-free plant of slope 1: the measured slope is exact and rho = 1 (root -1)."""
+    grid = extrapolation_grid(_linear_plant(1.0, -0.05, 0.0, 2), GRID, 2, 4)
+    attempts, _ = extrapolation_curves({"shaking": grid})
+    pts = operating_points(attempts)
+    basic = pts[pts["gain set"] == "basic"]
+    np.testing.assert_allclose(basic.slope, 1.0, atol=1e-9)
+    np.testing.assert_allclose(basic.rho, 1.0, atol=1e-6)
+    assert list(pts["gain set"].unique()) == list(GAIN_SETS)
+    with pytest.raises(ConfigError, match="observed"):
+        operating_points(attempts, {"integral": Gains(0.0, 0.5, 0.0)})
+
+
+def test_stability_agreement_counts_definite_predictions_that_match():
+    pts = pd.DataFrame(
+        {
+            "gain set": ["basic"] * 5 + ["large_kp"],
+            "predicted": [
+                "converges",
+                "converges",
+                "uncertain",
+                "diverges",
+                "converges",
+                "converges",
+            ],
+            "observed": ["converged", "not_settled", "converged", "diverging", np.nan, "converged"],
+        }
+    )
+    assert stability_agreement(pts) == (
+        "With the basic gains, 4 operating points have an observation; 3 of them a definite "
+        "prediction, and prediction and observation agree on 2. 1 lie within two standard "
+        "errors of the stability limit (predicted *uncertain*)."
+    )
+
+
+# --- the extrapolation curve -------------------------------------------------------------
+
+
+def _hand_attempts() -> pd.DataFrame:
+    """Two commands, two trials each.  At 1.0 Hz: non-VFIL 0.70 and 0.75; VFILC's first
+    iterations 0.80 and 0.90, its second (last) 0.96 on trial 0 only (trial 1 hit the speed
+    limit).  At 1.2 Hz non-VFIL and VFIL succeed once and VFILC's last never."""
+    rows = [
+        # f_cmd, method, trial, iteration, f_res, failure
+        (1.0, "non_vfil", 0, 1, 0.70, ""),
+        (1.0, "non_vfil", 1, 1, 0.75, ""),
+        (1.0, "vfilc", 0, 1, 0.80, ""),
+        (1.0, "vfilc", 0, 2, 0.96, ""),
+        (1.0, "vfilc", 1, 1, 0.90, ""),
+        (1.0, "vfilc", 1, 2, np.nan, "speed_limit"),
+        (1.2, "non_vfil", 0, 1, 0.85, ""),
+        (1.2, "non_vfil", 1, 1, np.nan, "grasp_lost"),
+        (1.2, "vfilc", 0, 1, 0.88, ""),
+        (1.2, "vfilc", 0, 2, np.nan, "no_motion"),
+        (1.2, "vfilc", 1, 1, np.nan, "no_motion"),
+    ]
+    return pd.DataFrame(
+        [
+            {
+                "f_cmd": f,
+                "method": m,
+                "trial": t,
+                "iteration": i,
+                "attempt": 0,
+                "n_iterations": 1 if m == "non_vfil" else 2,
+                "f_ref": f,
+                "f_res": r,
+                "success": not fail,
+                "failure": fail,
+            }
+            for f, m, t, i, r, fail in rows
+        ]
+    )
+
+
+def test_the_curve_is_every_tasks_summary_with_its_task():
+    att = _hand_attempts()
+    attempts, curve = extrapolation_curves({"wiping": att, "mixing": att})
+    assert attempts.task.tolist() == ["wiping"] * len(att) + ["mixing"] * len(att)
+    summary = extrapolation_summary(att)
+    for task in ("wiping", "mixing"):
+        got = curve[curve.task == task].drop(columns="task").reset_index(drop=True)
+        pd.testing.assert_frame_equal(got, summary)
+    with pytest.raises(ConfigError):
+        extrapolation_curves({})
+
+
+def test_following_lines_name_the_range_and_the_failures():
+    _, curve = extrapolation_curves({"wiping": _hand_attempts()})
+    lines = following_lines(curve).splitlines()
+    assert len(lines) == 3
+    # VFILC's 0.96 at 1.0 Hz is within 5 %: the only command it follows
+    assert lines[2] == (
+        "* **wiping, vfilc** follows the command within 5 % from 1 to 1 Hz (1 of 2 commands); "
+        "failed attempts: speed_limit 1, no_motion 1."
+    )
+    assert lines[0].startswith("* **wiping, non_vfil** follows the command within 5 % at no")
+
+
+def test_stacked_tables_and_their_trial_counts():
+    a = pd.DataFrame({"x": [1, 2]})
+    a.attrs.update(trials_run=2, trials_reused=3)
+    b = pd.DataFrame({"x": [3]})
+    b.attrs.update(trials_run=0, trials_reused=4)
+    assert stacked({"wiping": a, "shaking": b}).x.tolist() == [1, 2, 3]
+    assert trial_counts({"wiping": a, "shaking": b}) == (2, 7)
+    with pytest.raises(ConfigError):
+        stacked({})
+
+
+# --- per-cycle ILC -----------------------------------------------------------------------
+
+
+def test_per_cycle_runs_at_each_tasks_extrapolated_command():
+    assert per_cycle_commands() == {"wiping": 1.4, "shaking": 2.0}
+
+
+def _cycles(law_rows):
+    return pd.DataFrame(
+        [
+            {
+                "task": "wiping",
+                "condition": "h10cm",
+                "trial": t,
+                "iteration": 1,
+                "attempt": 0,
+                "cycle": k,
+                "t": 0.5 * k,
+                "f_cmd": 1.4,
+                "f_cycle": f,
+                "kind": "cycle",
+            }
+            for t, k, f in law_rows
+        ]
+    )
+
+
+def test_cycle_errors_number_the_cycles_of_each_trial():
+    d = cycle_errors(_cycles([(1, 2, 1.3), (0, 1, 1.0), (1, 1, 1.2), (0, 2, 1.1)]), ["cycle"])
+    got = d.sort_values(["trial", "n"])[["trial", "n", "abs_error"]].round(6).values.tolist()
+    assert got == [[0, 1, 0.4], [0, 2, 0.3], [1, 1, 0.2], [1, 2, 0.1]]
+
+
+def test_cycle_error_curves_keep_cycles_that_half_the_trials_reached():
+    # four trials of two cycles; trial 0 runs a third: n = 3 rests on 1 of 4, dropped
+    rows = [(t, k, 1.4 - 0.1 * (t + 1) / k) for t in range(4) for k in (1, 2)] + [(0, 3, 1.4)]
+    per_it = _cycles(rows)
+    per_cycle = _cycles([(0, 1, 1.2), (0, 2, 1.3)])
+    curves = cycle_error_curves(per_cycle, per_it, ["wiping", "shaking"])
+    st = curves["wiping"][LAWS[0]]
+    assert st.index.tolist() == [1, 2] and st["count"].tolist() == [4, 4]
+    np.testing.assert_allclose(st["mean"], [0.25, 0.125])  # mean of 0.1..0.4, then halves
+    np.testing.assert_allclose(curves["wiping"][LAWS[1]]["mean"], [0.2, 0.1])
+    assert curves["shaking"][LAWS[0]].empty and curves["shaking"][LAWS[1]].empty
+
+
+def test_protocol_cycles_read_the_counterparts_saved_trajectories(tmp_path):
+    t = np.arange(0, 12.0, 0.002)
+    q = 0.2 * np.sin(2 * np.pi * 1.25 * t)
+    folder = tmp_path / "trajectories" / "shaking"
+    folder.mkdir(parents=True)
+    rows = []
+    for gain_set, trial in (("basic", 0), ("basic", 1), ("large_kp", 0), ("basic", 2)):
+        rows.append(
+            {
+                "method": "vfilc",
+                "gain_set": gain_set,
+                "f_cmd": 2.0,
+                "trial": trial,
+                "condition": "water10ml",
+                "iteration": 1,
+                "attempt": 0,
+                "success": True,
+            }
+        )
+    for trial in (0, 1):  # only the basic trials below n_trials have (and need) a file
+        name = f"shaking_vfilc_water10ml_2Hz_basic_t{trial}"
+        pd.DataFrame({"iteration": 1, "attempt": 0, "t": t, "follower_j7_q": q}).to_parquet(
+            folder / f"{name}.parquet"
+        )
+    got = protocol_cycles({"shaking": pd.DataFrame(rows)}, {"shaking": 2.0}, 2, root=tmp_path)
+    assert sorted(got.trial.unique()) == [0, 1]
+    assert set(got.task) == {"shaking"} and set(got.condition) == {"water10ml"}
+    np.testing.assert_allclose(got.f_cycle, 1.25, atol=0.01)
+    with pytest.raises(ConfigError, match="no saved trajectory"):
+        protocol_cycles({"shaking": pd.DataFrame(rows)}, {"shaking": 1.0}, 2, root=tmp_path)
+
+
+def test_per_cycle_summary_sets_the_two_laws_side_by_side():
+    proto = pd.DataFrame(
+        [
+            {
+                "method": "vfilc",
+                "gain_set": g,
+                "f_cmd": 1.4,
+                "trial": t,
+                "iteration": i,
+                "condition": "h10cm",
+                "f_res": f,
+                "success": ok,
+                "failure": "" if ok else "grasp_lost",
+            }
+            for g, t, i, f, ok in [
+                ("basic", 0, 1, 1.0, True),
+                ("basic", 0, 2, 1.2, True),
+                ("basic", 0, 3, 1.3, True),
+                ("basic", 1, 1, 1.2, True),
+                ("basic", 1, 2, 0.0, False),
+                ("basic", 5, 1, 1.4, True),
+                ("large_kd", 0, 1, 1.4, True),
+            ]
+        ]
+    )
+    att = pd.DataFrame(
+        [
+            {
+                "task": "wiping",
+                "kind": "attempt",
+                "f_cmd": 1.4,
+                "trial": t,
+                "iteration": i,
+                "f_res": f,
+                "success": ok,
+                "failure": "" if ok else "speed_limit",
+            }
+            for t, i, f, ok in [(0, 1, 1.3, True), (0, 2, 1.35, True), (1, 1, 0.0, False)]
+        ]
+    )
+    s = per_cycle_summary(att, {"wiping": proto}, {"wiping": 1.4}, 2, 2)
+    assert s.law.tolist() == list(LAWS) and s.attempts.tolist() == [4, 3]
+    r = s.set_index("law")
+    assert r.loc[LAWS[0], "success rate (%)"] == 75.0
+    assert r.loc[LAWS[0], "|f_cmd - f_res| iteration 1"] == pytest.approx(0.3)  # 0.4, 0.2
+    assert r.loc[LAWS[0], "|f_cmd - f_res| iteration 2"] == pytest.approx(0.2)
+    assert r.loc[LAWS[1], "|f_cmd - f_res| iteration 1"] == pytest.approx(0.1)
+    assert r.loc[LAWS[0], "failures"] == "grasp_lost 1"
+    assert r.loc[LAWS[1], "failures"] == "speed_limit 1"
+    assert per_cycle_lines(s) == (
+        "* **wiping**: in the first iteration the per-cycle law's real frequency erred by "
+        "0.100 Hz against 0.300 Hz for plain VFIL; success rates 67 % and 75 %."
+    )
+
+
+# --- the D filter ------------------------------------------------------------------------
+
+
+def _protocol_rows(s: float, b: float, gain_sets, d_filter=None) -> list[dict]:
+    make = _linear_plant(s, b, 0.002, 7)
+    rows = []
+    for g in gain_sets:
+        for trial in range(3):
+            plant = make(g, 1.0, trial)
+            for at in run_ilc(plant, 1.0, GAIN_SETS[g], 8, d_filter=d_filter):
+                rows.append(
+                    {
+                        "method": "vfilc",
+                        "gain_set": g,
+                        "f_cmd": 1.0,
+                        "condition": "h10cm",
+                        "trial": trial,
+                        **at.row(),
+                    }
+                )
+    return rows
+
+
+def test_d_filter_summary_predicts_with_and_without_the_filter_by_hand():
+    s, b, a = 0.8, 0.1, 0.6
+    wiping = pd.DataFrame(_protocol_rows(s, b, GAIN_SETS))
+    filtered = pd.DataFrame(_protocol_rows(s, b, ["large_kd"], d_filter=a))
+    trials = d_filter_trials(wiping, filtered, a)
+    assert trials.groupby("filter").size().to_dict() == {"a = 0.6": 24, "off": 24}
+    summary = d_filter_summary(trials, wiping, a).set_index("D filter")
+    assert summary.index.tolist() == ["off", "a = 0.6"]
+    slope = summary.slope.iloc[0]
+    assert (summary.slope == slope).all() and abs(slope - s) < 0.05
+    kd = GAIN_SETS["large_kd"]
+    assert summary.loc["off", "rho"] == pytest.approx(_rho_by_hand(kd, slope), abs=1e-9)
+    assert summary.loc["a = 0.6", "rho"] == pytest.approx(_rho_by_hand(kd, slope, a), abs=1e-9)
+    assert summary.loc["a = 0.6", "rho"] < summary.loc["off", "rho"]
+    assert (summary["success rate (%)"] == 100).all()
+    assert set(summary.predicted) <= {"converges", "uncertain", "diverges"}

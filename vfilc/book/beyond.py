@@ -1,0 +1,412 @@
+"""What the chapter "Beyond the paper" shows, computed from its trials for its tables, figures
+and text.
+
+The trials are run (or read back from their stores) by :mod:`vfilc.runs.beyond` and
+:mod:`vfilc.runs.protocol`; this module turns their tables into what chapter 10 displays, so
+that the chapter only calls, displays and draws:
+
+1. **The extrapolation curve**: the attempts of every task with the three curves
+   (:func:`extrapolation_curves`),
+   the command where the speed limit was first hit (:func:`speed_limit_at`), the figure's
+   caption (:func:`curve_caption`) and where each stage follows the command
+   (:func:`following_lines`).
+2. **Per-cycle ILC**: the commands it runs at (:func:`per_cycle_commands`), the protocol's
+   per-iteration counterparts read cycle by cycle from their saved trajectories
+   (:func:`protocol_cycles`), the error per executed cycle (:func:`cycle_error_curves`) and
+   the two laws side by side (:func:`per_cycle_summary`, :func:`per_cycle_lines`).
+3. **A filtered D term**: the protocol's large-Kd trials beside the filtered ones
+   (:func:`d_filter_trials`), and predicted against observed convergence for both
+   (:func:`d_filter_summary`).
+4. **A measured stability map**: every command of the curve as an operating point, its
+   measured slope, the spectral radius and the prediction for each gain set, and what the
+   curve's VFILC trials did (:func:`operating_points`, :func:`stability_agreement`).
+
+Nothing here runs a trial.  It lives in the book's layer (not in :mod:`vfilc.ilc` or
+:mod:`vfilc.runs.beyond`) because it uses the task chapters' measures
+(:mod:`vfilc.book.report`), and because the sources of those two are part of the stored
+trials' code key: a change there would make every cached trial run again.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from vfilc.book.report import fixed_reference_noise, fmt_failures, measured_slope
+from vfilc.core.config import DATA_DIR, GAIN_SETS, TASKS, ConfigError, Gains, check_task
+from vfilc.ilc.extrapolation import extrapolation_summary, following_range
+from vfilc.ilc.stability import classify_convergence, predict_convergence
+from vfilc.runs.beyond import cycle_periods, local_slopes
+
+__all__ = [
+    "stacked",
+    "trial_counts",
+    "extrapolation_curves",
+    "speed_limit_at",
+    "curve_caption",
+    "following_lines",
+    "PER_CYCLE_TASKS",
+    "LAWS",
+    "per_cycle_commands",
+    "protocol_cycles",
+    "cycle_errors",
+    "cycle_error_curves",
+    "per_cycle_summary",
+    "per_cycle_lines",
+    "d_filter_trials",
+    "d_filter_summary",
+    "operating_points",
+    "stability_agreement",
+]
+
+
+def stacked(tables: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
+    """The tables of one stage's tasks (task -> table) in one, in their order."""
+    if not tables:
+        raise ConfigError("tables must hold at least one task's table")
+    return pd.concat(list(tables.values()), ignore_index=True)
+
+
+def trial_counts(tables: Mapping[str, pd.DataFrame]) -> tuple[int, int]:
+    """``(run, reused)``: the trials the stages behind ``tables`` ran and took from their
+    stores (their ``trials_run`` and ``trials_reused`` attributes), summed."""
+    ran = sum(int(t.attrs["trials_run"]) for t in tables.values())
+    reused = sum(int(t.attrs["trials_reused"]) for t in tables.values())
+    return ran, reused
+
+
+# --- 1. the extrapolation curve ------------------------------------------------------------
+
+
+def extrapolation_curves(tables: Mapping[str, pd.DataFrame]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Every task's extrapolation attempts in one table, and its curves.
+
+    ``tables`` maps a task to the attempts of :func:`vfilc.runs.beyond.run_extrapolation`.
+    Returns ``(attempts, curve)``: the attempts with a ``task`` column, and per task, command
+    and stage the row of :func:`vfilc.ilc.extrapolation.extrapolation_summary` with ``task``.
+    """
+    attempts, curves = [], []
+    for task, att in tables.items():
+        check_task(task)
+        attempts.append(att.assign(task=task))
+        curves.append(extrapolation_summary(att).assign(task=task))
+    if not attempts:
+        raise ConfigError("tables must hold at least one task's attempts")
+    return pd.concat(attempts, ignore_index=True), pd.concat(curves, ignore_index=True)
+
+
+def speed_limit_at(curve: pd.DataFrame) -> float:
+    """The lowest command at which any stage of ``curve`` hit the speed limit (inf if none)."""
+    hit = curve[curve["failures"].str.contains("speed_limit")]
+    return float(hit["f_cmd"].min()) if len(hit) else math.inf
+
+
+def curve_caption(curve: pd.DataFrame, iterations: int, trials: int) -> str:
+    """The extrapolation figure's caption, from the curve it draws (:func:`extrapolation_curves`),
+    VFILC's last iteration ``iterations`` and the ``trials`` per command."""
+    tasks = list(dict.fromkeys(curve["task"]))
+    n_cmd = ", ".join(f"{t} {curve[curve.task == t].f_cmd.nunique()} commands" for t in tasks)
+    return (
+        "Top: the real frequency against the command for non-VFIL, plain VFIL (VFILC's first "
+        f"iteration) and VFILC's iteration {iterations} (basic gains), mean and spread over "
+        f"{trials} trial(s) per command, on each task's trained condition ({n_cmd}); the "
+        "demonstrated band is shaded, the diagonal is the command, a red line marks the lowest "
+        "command that hit the speed limit. Bottom: the success rate of the same attempts. There "
+        "is no counterpart in the paper, which ran two commands per task."
+    )
+
+
+def following_lines(curve: pd.DataFrame) -> str:
+    """Markdown, one item per task and stage: the commands where the stage follows the
+    command within 5 % (:func:`vfilc.ilc.extrapolation.following_range`), and what failed."""
+    tasks = list(dict.fromkeys(curve["task"]))
+    follow = pd.concat(
+        [following_range(curve[curve.task == t]).assign(task=t) for t in tasks], ignore_index=True
+    )
+    lines = []
+    for _, r in follow.iterrows():
+        d = curve[(curve.task == r.task) & (curve.stage == r.stage)]
+        fails = fmt_failures(
+            [
+                k.split(":")[0]
+                for f in d["failures"]
+                if f
+                for k in f.split(",")
+                for _ in range(int(k.split(":")[1]))
+            ]
+        )
+        span = (
+            f"from {r.lowest:g} to {r.highest:g} Hz" if np.isfinite(r.lowest) else "at no command"
+        )
+        lines.append(
+            f"* **{r.task}, {r.stage}** follows the command within 5 % {span} "
+            f"({r.followed} of {len(d)} commands); failed attempts: {fails}."
+        )
+    return "\n".join(lines)
+
+
+# --- 2. per-cycle ILC ------------------------------------------------------------------------
+
+#: the tasks whose extrapolated command the per-cycle law is tried at
+PER_CYCLE_TASKS: tuple[str, ...] = ("wiping", "shaking")
+
+#: the two laws compared, as the figure and the table name them
+LAWS: tuple[str, str] = ("per iteration (eq. 1)", "per cycle")
+
+
+def per_cycle_commands() -> dict[str, float]:
+    """Task -> the command its per-cycle trials run at: its extrapolated command, as
+    :func:`vfilc.runs.beyond.run_per_cycle` has it."""
+    return {t: max(TASKS[t].trial_freqs) for t in PER_CYCLE_TASKS}
+
+
+def _counterparts(table: pd.DataFrame, f_cmd: float, n_trials: int) -> pd.DataFrame:
+    """The protocol's VFILC trials (basic gains) at ``f_cmd`` with the per-cycle trials'
+    trial numbers."""
+    return table[
+        (table.method == "vfilc")
+        & (table.gain_set == "basic")
+        & (table.f_cmd == f_cmd)
+        & (table.trial < n_trials)
+    ]
+
+
+def protocol_cycles(
+    protocol: Mapping[str, pd.DataFrame],
+    commands: Mapping[str, float],
+    n_trials: int,
+    root: Path | None = None,
+) -> pd.DataFrame:
+    """The motion cycles of the per-cycle trials' per-iteration counterparts: the protocol's
+    VFILC trials (basic gains) at the same commands, conditions and trial numbers, read
+    offline from their saved trajectories (:func:`vfilc.runs.beyond.cycle_periods`).
+
+    ``protocol`` maps a task to its protocol table; ``root`` is the results folder the
+    trajectories were saved under (``data/results`` by default, as the protocol's).  One row
+    per cycle, with ``task, condition, trial, f_cmd``.
+    """
+    traj_root = (root if root is not None else DATA_DIR / "results") / "trajectories"
+    out = []
+    for task, f_cmd in commands.items():
+        tab = _counterparts(protocol[task], f_cmd, n_trials)
+        for (cond, trial), rows in tab.groupby(["condition", "trial"]):
+            name = f"{task}_vfilc_{cond}_{f_cmd:g}Hz_basic_t{trial}"
+            tr = pd.read_parquet(traj_root / task / f"{name}.parquet")
+            c = cycle_periods(tr, rows, task)
+            if len(c):
+                out.append(c.assign(task=task, condition=cond, trial=trial, f_cmd=f_cmd))
+    if not out:
+        raise ConfigError("no saved trajectory of the per-cycle trials' counterparts has a cycle")
+    return pd.concat(out, ignore_index=True)
+
+
+def cycle_errors(cycles: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """``|f_cmd - f_cycle|`` (``abs_error``) against the cycles executed in the trial so far
+    (``n``), the cycles taken in the order of ``keys`` within each trial."""
+    d = cycles.sort_values(keys)
+    d = d.assign(n=d.groupby(["task", "condition", "trial"]).cumcount() + 1)
+    return d.assign(abs_error=(d.f_cmd - d.f_cycle).abs())
+
+
+def cycle_error_curves(
+    per_cycle: pd.DataFrame,
+    per_iteration: pd.DataFrame,
+    tasks: Sequence[str] = PER_CYCLE_TASKS,
+) -> dict[str, dict[str, pd.DataFrame]]:
+    """Task -> law (:data:`LAWS`) -> the mean error of the n-th executed cycle over the trials
+    (``mean`` and ``count`` by ``n``), kept where at least half as many cycles as at the
+    best-covered ``n`` are behind it.
+
+    ``per_cycle``: the rows of :func:`vfilc.runs.beyond.run_per_cycle` (its ``kind = "cycle"``
+    rows are used); ``per_iteration``: :func:`protocol_cycles`.  A task without cycles gets
+    empty curves.
+    """
+    errs = {
+        LAWS[0]: cycle_errors(per_iteration, ["iteration", "attempt", "cycle"]),
+        LAWS[1]: cycle_errors(per_cycle[per_cycle.kind == "cycle"], ["iteration", "attempt", "t"]),
+    }
+    out: dict[str, dict[str, pd.DataFrame]] = {}
+    for task in tasks:
+        out[task] = {}
+        for law, d in errs.items():
+            st = d[d.task == task].groupby("n").abs_error.agg(["mean", "count"])
+            out[task][law] = st[st["count"] >= max(1, st["count"].max() // 2)]
+    return out
+
+
+def per_cycle_summary(
+    per_cycle: pd.DataFrame,
+    protocol: Mapping[str, pd.DataFrame],
+    commands: Mapping[str, float],
+    n_trials: int,
+    n_iterations: int,
+) -> pd.DataFrame:
+    """Per task and law: attempts, success rate, the mean ``|f_cmd - f_res|`` of the successful
+    attempts at iteration 1 and at iteration ``n_iterations``, and the failures; the
+    per-iteration law is the protocol's trials of :func:`protocol_cycles` up to
+    ``n_iterations``, the per-cycle one :func:`vfilc.runs.beyond.run_per_cycle`'s attempts."""
+    rows = []
+    att = per_cycle[per_cycle.kind == "attempt"]
+    for task, f_cmd in commands.items():
+        a = att[att.task == task]
+        p = _counterparts(protocol[task], f_cmd, n_trials)
+        p = p[p.iteration <= n_iterations]
+        for label, d in ((LAWS[0], p), (LAWS[1], a)):
+            ok = d[d.success.astype(bool)]
+            e = (ok.f_cmd - ok.f_res).abs().groupby(ok.iteration).mean()
+            rows.append(
+                {
+                    "task": task,
+                    "law": label,
+                    "attempts": len(d),
+                    "success rate (%)": round(100 * d.success.astype(bool).mean(), 1),
+                    "|f_cmd - f_res| iteration 1": e.get(1, np.nan),
+                    f"|f_cmd - f_res| iteration {n_iterations}": e.get(n_iterations, np.nan),
+                    "failures": fmt_failures(d.failure[~d.success.astype(bool)]),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def per_cycle_lines(summary: pd.DataFrame) -> str:
+    """Markdown, one item per task of :func:`per_cycle_summary`: the first iteration's error
+    and the success rates of the two laws."""
+    lines = []
+    for task in dict.fromkeys(summary["task"]):
+        r = summary[summary.task == task].set_index("law")
+        c1 = r.columns[r.columns.str.startswith("|f_cmd - f_res| iteration 1")][0]
+        lines.append(
+            f"* **{task}**: in the first iteration the per-cycle law's real frequency erred by "
+            f"{r.loc[LAWS[1], c1]:.3f} Hz against {r.loc[LAWS[0], c1]:.3f} Hz "
+            f"for plain VFIL; success rates {r.loc[LAWS[1], 'success rate (%)']:.0f} % and "
+            f"{r.loc[LAWS[0], 'success rate (%)']:.0f} %."
+        )
+    return "\n".join(lines)
+
+
+# --- 3. a filtered D term ---------------------------------------------------------------------
+
+
+def d_filter_trials(wiping: pd.DataFrame, filtered: pd.DataFrame, pole: float) -> pd.DataFrame:
+    """The wiping protocol's large-Kd VFILC trials (``filter = "off"``) and the same trials
+    with the D term filtered (:func:`vfilc.runs.beyond.run_d_filter`, ``filter = "a = <pole>"``)
+    in one table."""
+    off = wiping[(wiping.method == "vfilc") & (wiping.gain_set == "large_kd")]
+    return pd.concat(
+        [off.assign(filter="off"), filtered.assign(filter=f"a = {pole}")], ignore_index=True
+    )
+
+
+def d_filter_summary(trials: pd.DataFrame, wiping: pd.DataFrame, pole: float) -> pd.DataFrame:
+    """Per command, condition and filter of :func:`d_filter_trials`: the plant's slope there
+    (:func:`vfilc.book.report.measured_slope`, from every successful attempt of the wiping
+    protocol's gain sets), the spectral radius and the prediction for the large-Kd gains with
+    the filter or without, the observed convergence (with the noise of ``f_res`` at the
+    command, :func:`vfilc.book.report.fixed_reference_noise`, or the slope fit's residual),
+    the sign flips, the spread of ``f_res`` over the last three iterations and the success
+    rate."""
+    rows = []
+    for (f_cmd, filt), d in trials.groupby(["f_cmd", "filter"], sort=False):
+        for cond, dc in d.groupby("condition"):
+            ok = dc[dc.success.astype(bool)]
+            errs = ok.assign(error=ok.f_cmd - ok.f_res)[["trial", "iteration", "error"]]
+            est = measured_slope(wiping, f_cmd, cond)
+            a = None if filt == "off" else pole
+            pred = (
+                predict_convergence(est.slope, "large_kd", slope_se=est.stderr, d_filter=a)
+                if est
+                else None
+            )
+            enough = len(errs) and errs.iteration.nunique() >= 3 and est is not None
+            noise = fixed_reference_noise(wiping, f_cmd, cond)  # f_res's spread at the command
+            if enough and not np.isfinite(noise):
+                noise = est.residual_std
+            obs = classify_convergence(errs, noise) if enough else None
+            late = ok[ok.iteration >= ok.iteration.max() - 2]
+            rows.append(
+                {
+                    "f_cmd": f_cmd,
+                    "condition": cond,
+                    "D filter": filt,
+                    "slope": est.slope if est else np.nan,
+                    "rho": pred.rho if pred else np.nan,
+                    "predicted": pred.verdict if pred else "no slope",
+                    "observed": obs.verdict if obs else "too few iterations",
+                    "sign flips (%)": 100 * obs.flip_fraction if obs else np.nan,
+                    "late spread (Hz)": late.groupby("iteration").f_res.std().mean(),
+                    "success rate (%)": 100 * dc.success.astype(bool).mean(),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+# --- 4. the measured stability map ----------------------------------------------------------
+
+
+def operating_points(
+    attempts: pd.DataFrame,
+    gain_sets: Mapping[str, Gains] = GAIN_SETS,
+    *,
+    observed: str = "basic",
+) -> pd.DataFrame:
+    """Every command of the extrapolation curve as an operating point of the ILC, one row per
+    task, command and gain set.
+
+    The slope is VFIL's (the VFILC trials' first iteration) at the grid command nearest the
+    reference where the VFILC trials settled (the mean ``f_ref`` of their last iteration's
+    successes) and its neighbours (:func:`vfilc.runs.beyond.local_slopes`).  For each gain set
+    of ``gain_sets``: the spectral radius at that slope and the prediction allowing for two
+    standard errors of it (:func:`vfilc.ilc.stability.predict_convergence`).  ``observed`` is
+    the gain set the curve's trials ran (its rows alone carry what they did,
+    :func:`vfilc.ilc.stability.classify_convergence` over their iterations with the slope
+    fit's residual as the noise; NaN on the other rows, and where fewer than three iterations
+    succeeded).
+
+    ``attempts``: :func:`extrapolation_curves`'s, with its ``task`` column.
+    """
+    if observed not in gain_sets:
+        raise ConfigError(f"observed: {observed!r} is not one of the gain sets {list(gain_sets)}")
+    rows = []
+    for task in dict.fromkeys(attempts["task"]):
+        att = attempts[attempts.task == task]
+        vf = att[(att.method == "vfilc") & att.success.astype(bool)]
+        settled = vf[vf.iteration == vf.iteration.max()].groupby("f_cmd").f_ref.mean().to_dict()
+        sl = local_slopes(att, at=settled)
+        for _, r in sl.iterrows():
+            d = vf[vf.f_cmd == r.f_cmd]
+            errs = d.assign(error=d.f_cmd - d.f_res)[["trial", "iteration", "error"]]
+            obs = classify_convergence(errs, r.noise_hz) if errs.iteration.nunique() >= 3 else None
+            for g, gains in gain_sets.items():
+                pred = predict_convergence(r.slope, gains, slope_se=r.slope_se)
+                rows.append(
+                    {
+                        "task": task,
+                        "f_cmd": r.f_cmd,
+                        "gain set": g,
+                        "slope": r.slope,
+                        "slope_se": r.slope_se,
+                        "rho": pred.rho,
+                        "predicted": pred.verdict,
+                        "observed": obs.verdict if (obs and g == observed) else np.nan,
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def stability_agreement(points: pd.DataFrame, gain_set: str = "basic") -> str:
+    """One paragraph on :func:`operating_points`: with ``gain_set``, how many operating points
+    have an observation, how many a definite prediction, on how many the two agree, and how
+    many lie within two standard errors of the stability limit."""
+    b = points[(points["gain set"] == gain_set) & points.observed.notna()]
+    scored = b[b.predicted != "uncertain"]
+    agree = ((scored.predicted == "converges") == (scored.observed == "converged")).sum()
+    return (
+        f"With the {gain_set} gains, {len(b)} operating points have an observation; "
+        f"{len(scored)} of them a definite prediction, and prediction and observation agree on "
+        f"{agree}. {int((b.predicted == 'uncertain').sum())} lie within two standard errors of "
+        "the stability limit (predicted *uncertain*)."
+    )
