@@ -14,12 +14,14 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
 from vfilc.book.beyond import (  # noqa: E402
     LAWS,
+    curve_caption,
     cycle_error_curves,
     cycle_errors,
     d_filter_summary,
@@ -31,6 +33,7 @@ from vfilc.book.beyond import (  # noqa: E402
     per_cycle_lines,
     per_cycle_summary,
     protocol_cycles,
+    speed_limit_at,
     stability_agreement,
     stacked,
     trial_counts,
@@ -177,13 +180,87 @@ def _hand_attempts() -> pd.DataFrame:
     )
 
 
+def test_the_curve_is_the_summary_with_the_lowest_and_highest_trial():
+    att = _hand_attempts()
+    attempts, curve = extrapolation_curves({"wiping": att})
+    assert attempts.task.eq("wiping").all() and len(attempts) == len(att)
+    summary = extrapolation_summary(att)
+    pd.testing.assert_frame_equal(curve[summary.columns], summary)
+    c = curve.set_index(["f_cmd", "stage"])
+    assert c.loc[(1.0, "non_vfil"), ["f_res_min", "f_res_max"]].tolist() == [0.70, 0.75]
+    assert c.loc[(1.0, "vfil"), ["f_res_min", "f_res_max"]].tolist() == [0.80, 0.90]
+    assert c.loc[(1.0, "vfilc"), ["f_res_min", "f_res_max", "successes"]].tolist() == [
+        0.96,
+        0.96,
+        1,
+    ]
+    assert np.isnan(c.loc[(1.2, "vfilc"), "f_res_min"]) and c.loc[(1.2, "vfilc"), "successes"] == 0
+    ok = curve[curve.successes > 0]
+    assert (ok.f_res_min <= ok.f_res_mean + 1e-12).all()
+    assert (ok.f_res_mean <= ok.f_res_max + 1e-12).all()
+
+
+def test_the_curve_on_a_grid_keeps_its_means_inside_its_bars():
+    grid = extrapolation_grid(_linear_plant(0.8, 0.05, 0.02, 4), GRID, 3, 3)
+    _, curve = extrapolation_curves({"mixing": grid, "shaking": grid})
+    assert list(dict.fromkeys(curve.task)) == ["mixing", "shaking"]
+    assert (curve.f_res_min <= curve.f_res_mean + 1e-12).all()
+    assert (curve.f_res_mean <= curve.f_res_max + 1e-12).all()
+    assert (curve.f_res_max - curve.f_res_min > 0).all()  # three noisy trials each
+
+
+def test_the_curve_figure_draws_lowest_to_highest_hollow_singles_and_n():
+    from vfilc.book.plots import plot_extrapolation_curve
+
+    _, curve = extrapolation_curves({"wiping": _hand_attempts()})
+    fig, ax = plt.subplots()
+    plot_extrapolation_curve(ax, curve, band=(0.6, 0.9), speed_limit=speed_limit_at(curve))
+    from matplotlib.collections import LineCollection
+
+    lines = [c for c in ax.collections if isinstance(c, LineCollection)]
+    bars = [seg for c in lines for seg in c.get_segments() if seg.ndim == 2]  # none at n = 0
+    spans = sorted((round(float(s[:, 1].min()), 6), round(float(s[:, 1].max()), 6)) for s in bars)
+    # non-VFIL 0.70-0.75 and 0.85; VFIL 0.80-0.90 and 0.88; VFILC 0.96 (one trial)
+    assert spans == [(0.7, 0.75), (0.8, 0.9), (0.85, 0.85), (0.88, 0.88), (0.96, 0.96)]
+    hollow = [ln for ln in ax.get_lines() if ln.get_markerfacecolor() == "white"]
+    assert sorted(len(ln.get_xdata()) for ln in hollow) == [1, 1, 1]  # 0.85, 0.88, 0.96
+    assert [t.get_text() for t in ax.texts] == ["1", "1", "1"]
+    red = [ln for ln in ax.get_lines() if ln.get_color() == "red"]
+    assert len(red) == 1 and list(red[0].get_xdata()) == [1.0, 1.0]
+    plt.close(fig)
+    with pytest.raises(ValueError, match="f_res_min"):
+        plot_extrapolation_curve(plt.subplots()[1], extrapolation_summary(_hand_attempts()))
+    plt.close("all")
+
+
+def test_the_curve_caption_says_what_is_drawn_and_counts_it():
+    _, curve = extrapolation_curves({"wiping": _hand_attempts()})
+    cap = curve_caption(curve, 2)
+    assert "VFILC's iteration 2" in cap and "(wiping 2 commands)" in cap
+    assert "bars from the lowest to the highest trial" in cap
+    assert (
+        "each point the mean over the trials that succeeded at its command and stage, of the 2 "
+        "trials its setting ran; 3 of the 5 points rest on fewer, their number beside them, "
+        "and 3 on a single trial, drawn hollow and without a bar"
+    ) in cap
+    assert "no point is drawn where no trial of a stage succeeded (1 of the 6 stages" in cap
+    assert "a red dashed line marks the lowest command that hit the speed limit" in cap
+    assert "(wiping 1 Hz)" in cap
+    assert "trial(s)" not in cap and "std" not in cap
+    assert "no counterpart in the paper" in cap
+    # no speed-limit failure: no red line is promised
+    att = _hand_attempts().replace({"failure": {"speed_limit": "no_motion"}})
+    cap = curve_caption(extrapolation_curves({"wiping": att})[1], 2)
+    assert "red" not in cap and "no attempt hit the speed limit" in cap
+
+
 def test_the_curve_is_every_tasks_summary_with_its_task():
     att = _hand_attempts()
     attempts, curve = extrapolation_curves({"wiping": att, "mixing": att})
     assert attempts.task.tolist() == ["wiping"] * len(att) + ["mixing"] * len(att)
     summary = extrapolation_summary(att)
     for task in ("wiping", "mixing"):
-        got = curve[curve.task == task].drop(columns="task").reset_index(drop=True)
+        got = curve[curve.task == task][summary.columns].reset_index(drop=True)
         pd.testing.assert_frame_equal(got, summary)
     with pytest.raises(ConfigError):
         extrapolation_curves({})

@@ -6,7 +6,7 @@ The trials are run (or read back from their stores) by :mod:`vfilc.runs.beyond` 
 that the chapter only calls, displays and draws:
 
 1. **The extrapolation curve**: the attempts of every task with the three curves
-   (:func:`extrapolation_curves`),
+   (:func:`extrapolation_curves`, with the lowest and highest trial of each point),
    the command where the speed limit was first hit (:func:`speed_limit_at`), the figure's
    caption (:func:`curve_caption`) and where each stage follows the command
    (:func:`following_lines`).
@@ -36,9 +36,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from vfilc.book.plots import describe_counts
 from vfilc.book.report import fixed_reference_noise, fmt_failures, measured_slope
 from vfilc.core.config import DATA_DIR, GAIN_SETS, TASKS, ConfigError, Gains, check_task
-from vfilc.ilc.extrapolation import extrapolation_summary, following_range
+from vfilc.ilc.extrapolation import STAGES, extrapolation_summary, following_range
 from vfilc.ilc.stability import classify_convergence, predict_convergence
 from vfilc.runs.beyond import cycle_periods, local_slopes
 
@@ -47,6 +48,7 @@ __all__ = [
     "trial_counts",
     "extrapolation_curves",
     "speed_limit_at",
+    "curve_counts",
     "curve_caption",
     "following_lines",
     "PER_CYCLE_TASKS",
@@ -82,18 +84,44 @@ def trial_counts(tables: Mapping[str, pd.DataFrame]) -> tuple[int, int]:
 # --- 1. the extrapolation curve ------------------------------------------------------------
 
 
+def _stage_rows(attempts: pd.DataFrame, f_cmd: float, stage: str) -> pd.DataFrame:
+    """The attempts one point of :func:`vfilc.ilc.extrapolation.extrapolation_summary` rests
+    on: its command, its method, and its iteration (the last for ``vfilc``, the first else)."""
+    at = attempts[attempts["f_cmd"] == f_cmd]
+    run = at[at["method"] == ("non_vfil" if stage == "non_vfil" else "vfilc")]
+    if stage == "vfilc":
+        return run[run["iteration"] == run["n_iterations"]]
+    return run[run["iteration"] == 1]
+
+
+def _spread(attempts: pd.DataFrame) -> pd.DataFrame:
+    """Per command and stage: the lowest and the highest ``f_res`` of the successful attempts
+    the point rests on (NaN where none succeeded)."""
+    rows = []
+    for f_cmd in sorted(attempts["f_cmd"].unique()):
+        for stage in STAGES:
+            d = _stage_rows(attempts, f_cmd, stage)
+            f = d.loc[d["success"].astype(bool), "f_res"]
+            rows.append({"f_cmd": float(f_cmd), "stage": stage,
+                         "f_res_min": float(f.min()) if len(f) else math.nan,
+                         "f_res_max": float(f.max()) if len(f) else math.nan})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
 def extrapolation_curves(tables: Mapping[str, pd.DataFrame]) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Every task's extrapolation attempts in one table, and its curves.
 
     ``tables`` maps a task to the attempts of :func:`vfilc.runs.beyond.run_extrapolation`.
     Returns ``(attempts, curve)``: the attempts with a ``task`` column, and per task, command
-    and stage the row of :func:`vfilc.ilc.extrapolation.extrapolation_summary` with ``task``.
+    and stage the row of :func:`vfilc.ilc.extrapolation.extrapolation_summary` with ``task``
+    and, for the figure's bars, ``f_res_min`` and ``f_res_max`` of the successful trials.
     """
     attempts, curves = [], []
     for task, att in tables.items():
         check_task(task)
         attempts.append(att.assign(task=task))
-        curves.append(extrapolation_summary(att).assign(task=task))
+        curve = extrapolation_summary(att).assign(task=task)
+        curves.append(curve.merge(_spread(att), on=["f_cmd", "stage"], how="left"))
     if not attempts:
         raise ConfigError("tables must hold at least one task's attempts")
     return pd.concat(attempts, ignore_index=True), pd.concat(curves, ignore_index=True)
@@ -105,18 +133,42 @@ def speed_limit_at(curve: pd.DataFrame) -> float:
     return float(hit["f_cmd"].min()) if len(hit) else math.inf
 
 
-def curve_caption(curve: pd.DataFrame, iterations: int, trials: int) -> str:
-    """The extrapolation figure's caption, from the curve it draws (:func:`extrapolation_curves`),
-    VFILC's last iteration ``iterations`` and the ``trials`` per command."""
+def curve_counts(curve: pd.DataFrame) -> pd.DataFrame:
+    """One row per point the curve figure draws (a stage at a command with a successful
+    trial): ``n``, the trials it rests on, and ``ran``, the trials run there."""
+    drawn = curve[curve["successes"] > 0]
+    return pd.DataFrame({"n": drawn["successes"].astype(int), "ran": drawn["n_trials"].astype(int)})
+
+
+def curve_caption(curve: pd.DataFrame, iterations: int) -> str:
+    """The extrapolation figure's caption, from the curve it draws (:func:`extrapolation_curves`)
+    and VFILC's last iteration ``iterations``: what the bars are, how many trials each point
+    rests on, which settings have no point, and where a red line is drawn."""
     tasks = list(dict.fromkeys(curve["task"]))
     n_cmd = ", ".join(f"{t} {curve[curve.task == t].f_cmd.nunique()} commands" for t in tasks)
+    empty = int((curve["successes"] == 0).sum())
+    missing = (
+        f"; no point is drawn where no trial of a stage succeeded ({empty} of the {len(curve)} "
+        "stages at a command, their success rate below 0)"
+        if empty
+        else ""
+    )
+    hits = {t: speed_limit_at(curve[curve.task == t]) for t in tasks}
+    hits = {t: f for t, f in hits.items() if math.isfinite(f)}
+    if hits:
+        at = ", ".join(f"{t} {f:g} Hz" for t, f in hits.items())
+        shown = "The demonstrated band is shaded, the dotted diagonal is the command, and a red "
+        shown += f"dashed line marks the lowest command that hit the speed limit ({at})"
+    else:
+        shown = "The demonstrated band is shaded and the dotted diagonal is the command; no "
+        shown += "attempt hit the speed limit"
     return (
         "Top: the real frequency against the command for non-VFIL, plain VFIL (VFILC's first "
-        f"iteration) and VFILC's iteration {iterations} (basic gains), mean and spread over "
-        f"{trials} trial(s) per command, on each task's trained condition ({n_cmd}); the "
-        "demonstrated band is shaded, the diagonal is the command, a red line marks the lowest "
-        "command that hit the speed limit. Bottom: the success rate of the same attempts. There "
-        "is no counterpart in the paper, which ran two commands per task."
+        f"iteration) and VFILC's iteration {iterations} (basic gains) on each task's trained "
+        f"condition ({n_cmd}), with bars from the lowest to the highest trial: "
+        f"{describe_counts(curve_counts(curve), at='its command and stage')}{missing}. "
+        f"{shown}. Bottom: the success rate of the same attempts. There is no counterpart in "
+        "the paper, which ran two commands per task."
     )
 
 

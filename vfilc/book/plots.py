@@ -278,11 +278,19 @@ def plot_extrapolation_curve(
     speed_limit: float | None = None,
     title: str | None = None,
 ) -> Axes:
-    """Real frequency against the command, one curve per stage (mean +- std over trials).
+    """Real frequency against the command, one curve per stage: the mean over the trials that
+    succeeded there, with bars from the lowest to the highest trial, a hollow marker where one
+    trial is behind a point and the number of trials beside it where fewer than ran.
 
-    ``band`` shades the demonstrated frequencies; ``speed_limit`` marks the
-    lowest command at which the speed limit was hit.
+    ``summary`` is :func:`vfilc.book.beyond.extrapolation_curves`'s curve of one task (the
+    rows of :func:`vfilc.ilc.extrapolation.extrapolation_summary` with ``f_res_min`` and
+    ``f_res_max``); a stage with no success at a command is a gap in its line.  ``band``
+    shades the demonstrated frequencies; ``speed_limit`` marks the lowest command at which
+    the speed limit was hit (nothing is drawn for ``inf`` or ``None``).
     """
+    missing = {"f_res_min", "f_res_max"} - set(summary.columns)
+    if missing:
+        raise ValueError(f"summary lacks {sorted(missing)}: give it vfilc.book.beyond's curve")
     lo = float(summary["f_cmd"].min())
     hi = float(summary["f_cmd"].max())
     ax.plot([lo, hi], [lo, hi], color="0.6", ls=":", lw=1, label="$f^{res} = f^{cmd}$")
@@ -293,17 +301,9 @@ def plot_extrapolation_curve(
     for k, (stage, label) in enumerate(STAGE_LABELS.items()):
         d = summary[summary["stage"] == stage].sort_values("f_cmd")
         shift = (k - 1) * 0.006 * (hi - lo)
-        ax.errorbar(
-            d["f_cmd"] + shift,
-            d["f_res_mean"],
-            yerr=d["f_res_std"].fillna(0.0),
-            marker="o",
-            ms=4,
-            capsize=2,
-            lw=1.2,
-            color=COLORS[stage],
-            label=label,
-        )
+        cols = {"mean": "f_res_mean", "min": "f_res_min", "max": "f_res_max", "n": "successes"}
+        st = pd.DataFrame({key: d[col].to_numpy() for key, col in cols.items()})
+        _spread_points(ax, d["f_cmd"] + shift, st, d["n_trials"].to_numpy(), COLORS[stage], label)
     ax.set_xlabel("command $f^{cmd}$ (Hz)")
     ax.set_ylabel("real frequency $f^{res}$ (Hz)")
     if title:
