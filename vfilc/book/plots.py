@@ -8,7 +8,7 @@ statistics, as they are left out of the ILC.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -20,6 +20,7 @@ __all__ = [
     "per_iteration_stats",
     "point_counts",
     "counts_caption",
+    "describe_counts",
     "plot_frequency_per_iteration",
     "plot_abs_error_per_iteration",
     "figure_grid",
@@ -29,6 +30,10 @@ __all__ = [
     "plot_extrapolation_curve",
     "plot_success_rate",
     "plot_stability_map",
+    "LAW_COLORS",
+    "plot_cycle_errors",
+    "POINT_STYLE",
+    "plot_operating_points",
 ]
 
 #: one colour per group (gain set or method), stable across chapters
@@ -92,13 +97,20 @@ def counts_caption(
     """What the points of a per-iteration figure rest on, computed from ``df`` for its
     caption: how many trials each setting ran, how many points rest on fewer (their number
     is printed beside them) and how many on a single trial (drawn hollow, without a bar)."""
-    pc = point_counts(df, by, panel)
+    return describe_counts(point_counts(df, by, panel))
+
+
+def describe_counts(pc: pd.DataFrame, *, at: str = "its iteration") -> str:
+    """The caption's account of a figure's points from their counts ``pc`` (one row per
+    point drawn, with ``n``, the trials it rests on, and ``ran``, the trials its setting
+    ran): :func:`counts_caption`'s text, for any figure drawn by :func:`_spread_points`;
+    ``at`` is what a point stands for ("its iteration", "its command and stage")."""
     if pc.empty:
         return "no point has a successful attempt behind it"
     lo, hi = int(pc.ran.min()), int(pc.ran.max())
     ran = f"{lo}" if lo == hi else f"{lo} to {hi}"
     fewer, one = int((pc.n < pc.ran).sum()), int((pc.n == 1).sum())
-    text = f"each point the mean over the trials that succeeded at its iteration, of the {ran} "
+    text = f"each point the mean over the trials that succeeded at {at}, of the {ran} "
     text += "trials its setting ran"
     if fewer:
         text += f"; {fewer} of the {len(pc)} points rest on fewer, their number beside them"
@@ -113,6 +125,48 @@ def counts_caption(
     return text
 
 
+def _spread_points(
+    ax: Axes,
+    x: Sequence[float],
+    st: pd.DataFrame,
+    ran: int | Sequence[int],
+    color: str | None,
+    label: str | None,
+) -> None:
+    """Means at ``x`` with bars from the lowest to the highest trial (``st``: ``mean``,
+    ``min``, ``max``, ``n``), a hollow marker where a point rests on one trial and its ``n``
+    beside it where fewer than ``ran`` trials are behind it.  A point with ``n = 0`` (NaN
+    mean) is a gap in the line and nothing else."""
+    x = np.asarray(x, dtype=float)
+    mean = st["mean"].to_numpy(dtype=float)
+    top = st["max"].to_numpy(dtype=float)
+    n = st["n"].to_numpy()
+    ran = np.broadcast_to(np.asarray(ran), n.shape)
+    # the spread the mean rests on: the lowest to the highest trial (never below zero
+    # for an error, unlike a standard deviation), and n where fewer trials than the
+    # setting ran succeeded at that point
+    ax.errorbar(
+        x,
+        mean,
+        yerr=[mean - st["min"].to_numpy(dtype=float), top - mean],
+        marker="o",
+        ms=4,
+        capsize=2,
+        lw=1.2,
+        color=color,
+        label=label,
+    )
+    # a point on one trial has no spread to show: drawn hollow, so that a missing bar
+    # does not read as agreeing trials
+    one = n == 1
+    if one.any():
+        ax.plot(x[one], mean[one], "o", ms=6, mfc="white", mec=color, zorder=3)
+    for xi, ni, ri, yi in zip(x, n, ran, top, strict=True):
+        if 0 < int(ni) < int(ri):
+            ax.annotate(f"{int(ni)}", (xi, yi), fontsize=6, color=color, xytext=(0, 2),
+                        textcoords="offset points", ha="center", va="bottom")  # fmt: skip
+
+
 def _draw(
     ax: Axes, df: pd.DataFrame, value: str, by: str | None, order: Sequence[str] | None
 ) -> None:
@@ -124,33 +178,7 @@ def _draw(
     for gi, (name, d) in enumerate(groups):
         st = per_iteration_stats(d, value)
         shift = (gi - (len(groups) - 1) / 2) * width / max(1, len(groups))
-        color = COLORS.get(name)
-        # the spread the mean rests on: the lowest to the highest trial (never below zero
-        # for an error, unlike a standard deviation), and n where fewer trials than the
-        # setting ran succeeded at that iteration
-        ax.errorbar(
-            st.index + shift,
-            st["mean"],
-            yerr=[st["mean"] - st["min"], st["max"] - st["mean"]],
-            marker="o",
-            ms=4,
-            capsize=2,
-            lw=1.2,
-            color=color,
-            label=name or None,
-        )
-        ran = _ran(d)
-        # a point on one trial has no spread to show: drawn hollow, so that a missing bar
-        # does not read as agreeing trials
-        one = st[st["n"] == 1]
-        if len(one):
-            ax.plot(one.index + shift, one["mean"], "o", ms=6, mfc="white", mec=color,
-                    zorder=3)  # fmt: skip
-        for it, row in st.iterrows():
-            if int(row["n"]) < ran:
-                ax.annotate(f"{int(row['n'])}", (it + shift, row["max"]), fontsize=6,
-                            color=color, xytext=(0, 2), textcoords="offset points",
-                            ha="center", va="bottom")  # fmt: skip
+        _spread_points(ax, st.index + shift, st, _ran(d), COLORS.get(name), name or None)
     ax.set_xlabel("iteration")
     iters = sorted(df["iteration"].unique())
     if iters:
@@ -250,11 +278,19 @@ def plot_extrapolation_curve(
     speed_limit: float | None = None,
     title: str | None = None,
 ) -> Axes:
-    """Real frequency against the command, one curve per stage (mean +- std over trials).
+    """Real frequency against the command, one curve per stage: the mean over the trials that
+    succeeded there, with bars from the lowest to the highest trial, a hollow marker where one
+    trial is behind a point and the number of trials beside it where fewer than ran.
 
-    ``band`` shades the demonstrated frequencies; ``speed_limit`` marks the
-    lowest command at which the speed limit was hit.
+    ``summary`` is :func:`vfilc.book.beyond.extrapolation_curves`'s curve of one task (the
+    rows of :func:`vfilc.ilc.extrapolation.extrapolation_summary` with ``f_res_min`` and
+    ``f_res_max``); a stage with no success at a command is a gap in its line.  ``band``
+    shades the demonstrated frequencies; ``speed_limit`` marks the lowest command at which
+    the speed limit was hit (nothing is drawn for ``inf`` or ``None``).
     """
+    missing = {"f_res_min", "f_res_max"} - set(summary.columns)
+    if missing:
+        raise ValueError(f"summary lacks {sorted(missing)}: give it vfilc.book.beyond's curve")
     lo = float(summary["f_cmd"].min())
     hi = float(summary["f_cmd"].max())
     ax.plot([lo, hi], [lo, hi], color="0.6", ls=":", lw=1, label="$f^{res} = f^{cmd}$")
@@ -265,17 +301,9 @@ def plot_extrapolation_curve(
     for k, (stage, label) in enumerate(STAGE_LABELS.items()):
         d = summary[summary["stage"] == stage].sort_values("f_cmd")
         shift = (k - 1) * 0.006 * (hi - lo)
-        ax.errorbar(
-            d["f_cmd"] + shift,
-            d["f_res_mean"],
-            yerr=d["f_res_std"].fillna(0.0),
-            marker="o",
-            ms=4,
-            capsize=2,
-            lw=1.2,
-            color=COLORS[stage],
-            label=label,
-        )
+        cols = {"mean": "f_res_mean", "min": "f_res_min", "max": "f_res_max", "n": "successes"}
+        st = pd.DataFrame({key: d[col].to_numpy() for key, col in cols.items()})
+        _spread_points(ax, d["f_cmd"] + shift, st, d["n_trials"].to_numpy(), COLORS[stage], label)
     ax.set_xlabel("command $f^{cmd}$ (Hz)")
     ax.set_ylabel("real frequency $f^{res}$ (Hz)")
     if title:
@@ -313,6 +341,64 @@ def plot_stability_map(ax: Axes, smap: pd.DataFrame, *, vmax: float = 1.6):
     ax.set_xlabel("plant slope $s$")
     ax.set_ylabel("gain scale $c$")
     return cs
+
+
+#: the per-cycle figure's laws (:data:`vfilc.book.beyond.LAWS`) and their colours
+LAW_COLORS: dict[str, str] = {
+    "per iteration (eq. 1)": COLORS["vfilc"],
+    "per cycle": COLORS["per_cycle"],
+}
+
+
+def plot_cycle_errors(
+    ax: Axes, curves: Mapping[str, pd.DataFrame], *, title: str | None = None
+) -> Axes:
+    """The mean error of the n-th executed motion cycle, one line per law
+    (:func:`vfilc.book.beyond.cycle_error_curves` of one task: law -> ``mean`` by ``n``)."""
+    for law, st in curves.items():
+        ax.plot(st.index, st["mean"], color=LAW_COLORS.get(law), lw=1.2, label=law)
+    ax.set_xlabel("cycles executed in the trial")
+    ax.set_ylabel("mean $|f^{cmd} - 1/T_k|$ (Hz)")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+#: how each task's operating points are drawn on the stability map: marker, colour and the
+#: gain scale c they are drawn at (apart, so that the tasks' points do not hide each other)
+POINT_STYLE: dict[str, tuple[str, str, float]] = {
+    "wiping": ("o", "#e41a1c", 1.12),
+    "mixing": ("s", "#ff7f00", 1.0),
+    "shaking": ("^", "w", 0.88),
+}
+
+
+def plot_operating_points(ax: Axes, points: pd.DataFrame) -> Axes:
+    """Operating points on a stability map (:func:`plot_stability_map`): a white dashed line
+    at c = 1, and per task (:data:`POINT_STYLE`) each point at its measured slope with two
+    standard errors, filled where its trials converged and open where not.
+
+    ``points``: rows of :func:`vfilc.book.beyond.operating_points` (``task, slope, slope_se,
+    observed``), one gain set's.
+    """
+    ax.axhline(1.0, color="w", ls="--", lw=1)
+    for task, d in points.groupby("task"):
+        marker, color, y = POINT_STYLE[task]
+        conv = (d.observed == "converged").to_numpy()
+        for mask, face in ((conv, color), (~conv, "none")):
+            ax.errorbar(
+                d.slope[mask],
+                np.full(mask.sum(), y),
+                xerr=2 * d.slope_se[mask],
+                fmt=marker,
+                mfc=face,
+                mec=color,
+                ecolor=color,
+                ms=5,
+                lw=0.8,
+                label=task if face != "none" else None,
+            )
+    return ax
 
 
 def plot_scaling(ax: Axes, table: pd.DataFrame) -> Axes:
