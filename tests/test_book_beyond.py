@@ -420,6 +420,13 @@ def test_per_cycle_summary_sets_the_two_laws_side_by_side():
         "* **wiping**: in the first iteration the per-cycle law's real frequency erred by "
         "0.100 Hz against 0.300 Hz for plain VFIL; success rates 67 % and 75 %."
     )
+    # a law whose first iteration never succeeded has no error: said so, never "nan Hz"
+    failed = att.assign(success=False, failure="speed_limit")
+    s = per_cycle_summary(failed, {"wiping": proto}, {"wiping": 1.4}, 2, 2)
+    assert per_cycle_lines(s) == (
+        "* **wiping**: in the first iteration no per-cycle attempt succeeded and plain VFIL "
+        "erred by 0.300 Hz; success rates 0 % and 75 %."
+    )
 
 
 # --- the D filter ------------------------------------------------------------------------

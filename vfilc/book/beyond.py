@@ -331,10 +331,23 @@ def per_cycle_lines(summary: pd.DataFrame) -> str:
     for task in dict.fromkeys(summary["task"]):
         r = summary[summary.task == task].set_index("law")
         c1 = r.columns[r.columns.str.startswith("|f_cmd - f_res| iteration 1")][0]
+        cycle, plain = float(r.loc[LAWS[1], c1]), float(r.loc[LAWS[0], c1])
+        if math.isfinite(cycle) and math.isfinite(plain):
+            first = (
+                f"in the first iteration the per-cycle law's real frequency erred by "
+                f"{cycle:.3f} Hz against {plain:.3f} Hz for plain VFIL"
+            )
+        else:  # a law without a successful first iteration has no error to give
+            said = [
+                f"{name} erred by {v:.3f} Hz"
+                if math.isfinite(v)
+                else f"no {name} attempt succeeded"
+                for name, v in (("per-cycle", cycle), ("plain VFIL", plain))
+            ]
+            first = f"in the first iteration {said[0]} and {said[1]}"
         lines.append(
-            f"* **{task}**: in the first iteration the per-cycle law's real frequency erred by "
-            f"{r.loc[LAWS[1], c1]:.3f} Hz against {r.loc[LAWS[0], c1]:.3f} Hz "
-            f"for plain VFIL; success rates {r.loc[LAWS[1], 'success rate (%)']:.0f} % and "
+            f"* **{task}**: {first}; success rates "
+            f"{r.loc[LAWS[1], 'success rate (%)']:.0f} % and "
             f"{r.loc[LAWS[0], 'success rate (%)']:.0f} %."
         )
     return "\n".join(lines)
