@@ -243,11 +243,21 @@ def test_the_curve_caption_says_what_is_drawn_and_counts_it():
         "trials its setting ran; 3 of the 5 points rest on fewer, their number beside them, "
         "and 3 on a single trial, drawn hollow and without a bar"
     ) in cap
-    assert "no point is drawn where no trial of a stage succeeded (1 of the 6 stages" in cap
+    assert (
+        "no point is drawn where no trial succeeded at a stage and command (1 of the 6: 1 where "
+        "every attempt failed, a success rate of 0 below)"
+    ) in cap
     assert "a red dashed line marks the lowest command that hit the speed limit" in cap
     assert "(wiping 1 Hz)" in cap
     assert "trial(s)" not in cap and "std" not in cap
     assert "no counterpart in the paper" in cap
+    # a stage no trial reached has no success rate either, and the caption says so
+    att = _hand_attempts()
+    att = att[~((att.f_cmd == 1.2) & (att.method == "vfilc") & (att.iteration == 2))]
+    assert (
+        "(1 of the 6: 1 that no trial reached, every trial having stopped at an earlier "
+        "iteration, with no success rate either)"
+    ) in curve_caption(extrapolation_curves({"wiping": att})[1], 2)
     # no speed-limit failure: no red line is promised
     att = _hand_attempts().replace({"failure": {"speed_limit": "no_motion"}})
     cap = curve_caption(extrapolation_curves({"wiping": att})[1], 2)

@@ -146,11 +146,20 @@ def curve_caption(curve: pd.DataFrame, iterations: int) -> str:
     rests on, which settings have no point, and where a red line is drawn."""
     tasks = list(dict.fromkeys(curve["task"]))
     n_cmd = ", ".join(f"{t} {curve[curve.task == t].f_cmd.nunique()} commands" for t in tasks)
-    empty = int((curve["successes"] == 0).sum())
+    failed = int(((curve["successes"] == 0) & (curve["attempts"] > 0)).sum())
+    unreached = int((curve["attempts"] == 0).sum())
+    why = []
+    if failed:
+        why.append(f"{failed} where every attempt failed, a success rate of 0 below")
+    if unreached:
+        why.append(
+            f"{unreached} that no trial reached, every trial having stopped at an earlier "
+            "iteration, with no success rate either"
+        )
     missing = (
-        f"; no point is drawn where no trial of a stage succeeded ({empty} of the {len(curve)} "
-        "stages at a command, their success rate below 0)"
-        if empty
+        f"; no point is drawn where no trial succeeded at a stage and command "
+        f"({failed + unreached} of the {len(curve)}: {', and '.join(why)})"
+        if why
         else ""
     )
     hits = {t: speed_limit_at(curve[curve.task == t]) for t in tasks}
