@@ -212,9 +212,9 @@ def test_the_curve_on_a_grid_keeps_its_means_inside_its_bars():
 def test_the_curve_figure_draws_lowest_to_highest_hollow_singles_and_n():
     from vfilc.book.plots import plot_extrapolation_curve
 
-    _, curve = extrapolation_curves({"wiping": _hand_attempts()})
+    attempts, curve = extrapolation_curves({"wiping": _hand_attempts()})
     fig, ax = plt.subplots()
-    plot_extrapolation_curve(ax, curve, band=(0.6, 0.9), speed_limit=speed_limit_at(curve))
+    plot_extrapolation_curve(ax, curve, band=(0.6, 0.9), speed_limit=speed_limit_at(attempts))
     from matplotlib.collections import LineCollection
 
     lines = [c for c in ax.collections if isinstance(c, LineCollection)]
@@ -234,8 +234,8 @@ def test_the_curve_figure_draws_lowest_to_highest_hollow_singles_and_n():
 
 
 def test_the_curve_caption_says_what_is_drawn_and_counts_it():
-    _, curve = extrapolation_curves({"wiping": _hand_attempts()})
-    cap = curve_caption(curve, 2)
+    attempts, curve = extrapolation_curves({"wiping": _hand_attempts()})
+    cap = curve_caption(curve, attempts, 2)
     assert "VFILC's iteration 2" in cap and "(wiping 2 commands)" in cap
     assert "bars from the lowest to the highest trial" in cap
     assert (
@@ -247,7 +247,10 @@ def test_the_curve_caption_says_what_is_drawn_and_counts_it():
         "no point is drawn where no trial succeeded at a stage and command (1 of the 6: 1 where "
         "every attempt failed, a success rate of 0 below)"
     ) in cap
-    assert "a red dashed line marks the lowest command that hit the speed limit" in cap
+    assert (
+        "a red dashed line marks the lowest command at which an attempt, at any iteration, hit "
+        in cap
+    )
     assert "(wiping 1 Hz)" in cap
     assert "trial(s)" not in cap and "std" not in cap
     assert "no counterpart in the paper" in cap
@@ -257,11 +260,50 @@ def test_the_curve_caption_says_what_is_drawn_and_counts_it():
     assert (
         "(1 of the 6: 1 that no trial reached, every trial having stopped at an earlier "
         "iteration, with no success rate either)"
-    ) in curve_caption(extrapolation_curves({"wiping": att})[1], 2)
+    ) in curve_caption(*extrapolation_curves({"wiping": att})[::-1], 2)
     # no speed-limit failure: no red line is promised
     att = _hand_attempts().replace({"failure": {"speed_limit": "no_motion"}})
-    cap = curve_caption(extrapolation_curves({"wiping": att})[1], 2)
+    cap = curve_caption(*extrapolation_curves({"wiping": att})[::-1], 2)
     assert "red" not in cap and "no attempt hit the speed limit" in cap
+
+
+def test_the_speed_limit_line_counts_every_attempt_not_only_the_drawn_iterations():
+    """A VFILC trial that hits the speed limit in a middle iteration, neither its first nor its
+    last, shows in no curve's failures, yet the limit was hit at that command."""
+    rows = [
+        # f_cmd, method, trial, iteration, attempt, failure
+        (1.0, "vfilc", 0, 1, 0, ""),
+        (1.0, "vfilc", 0, 2, 0, ""),
+        (1.0, "vfilc", 0, 3, 0, ""),
+        (1.2, "vfilc", 0, 1, 0, ""),
+        (1.2, "vfilc", 0, 2, 0, "speed_limit"),
+        (1.2, "vfilc", 0, 2, 1, ""),
+        (1.2, "vfilc", 0, 3, 0, ""),
+        (1.4, "non_vfil", 0, 1, 0, "speed_limit"),
+    ]
+    att = pd.DataFrame(
+        [
+            {
+                "f_cmd": f,
+                "method": m,
+                "trial": t,
+                "iteration": i,
+                "attempt": a,
+                "n_iterations": 3 if m == "vfilc" else 1,
+                "f_ref": f,
+                "f_res": 0.9 * f,
+                "success": not fail,
+                "failure": fail,
+            }
+            for f, m, t, i, a, fail in rows
+        ]
+    )
+    attempts, curve = extrapolation_curves({"mixing": att})
+    drawn = curve[curve.f_cmd == 1.2]
+    assert not drawn.failures.str.contains("speed_limit").any()  # in no curve's failures
+    assert speed_limit_at(attempts) == 1.2
+    assert speed_limit_at(attempts[attempts.f_cmd == 1.0]) == np.inf
+    assert "(mixing 1.2 Hz)" in curve_caption(curve, attempts, 3)
 
 
 def test_the_curve_is_every_tasks_summary_with_its_task():

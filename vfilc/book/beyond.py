@@ -127,9 +127,11 @@ def extrapolation_curves(tables: Mapping[str, pd.DataFrame]) -> tuple[pd.DataFra
     return pd.concat(attempts, ignore_index=True), pd.concat(curves, ignore_index=True)
 
 
-def speed_limit_at(curve: pd.DataFrame) -> float:
-    """The lowest command at which any stage of ``curve`` hit the speed limit (inf if none)."""
-    hit = curve[curve["failures"].str.contains("speed_limit")]
+def speed_limit_at(attempts: pd.DataFrame) -> float:
+    """The lowest command at which any of ``attempts`` hit the speed limit (inf if none): any
+    method and any iteration, VFILC's middle ones included, which no curve draws but where a
+    trial can spend its retries and stop."""
+    hit = attempts[attempts["failure"].fillna("").astype(str) == "speed_limit"]
     return float(hit["f_cmd"].min()) if len(hit) else math.inf
 
 
@@ -140,10 +142,11 @@ def curve_counts(curve: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame({"n": drawn["successes"].astype(int), "ran": drawn["n_trials"].astype(int)})
 
 
-def curve_caption(curve: pd.DataFrame, iterations: int) -> str:
-    """The extrapolation figure's caption, from the curve it draws (:func:`extrapolation_curves`)
-    and VFILC's last iteration ``iterations``: what the bars are, how many trials each point
-    rests on, which settings have no point, and where a red line is drawn."""
+def curve_caption(curve: pd.DataFrame, attempts: pd.DataFrame, iterations: int) -> str:
+    """The extrapolation figure's caption, from what it draws (:func:`extrapolation_curves`'
+    attempts and curve) and VFILC's last iteration ``iterations``: what the bars are, how many
+    trials each point rests on, which settings have no point, and where a red line is drawn
+    (:func:`speed_limit_at`)."""
     tasks = list(dict.fromkeys(curve["task"]))
     n_cmd = ", ".join(f"{t} {curve[curve.task == t].f_cmd.nunique()} commands" for t in tasks)
     failed = int(((curve["successes"] == 0) & (curve["attempts"] > 0)).sum())
@@ -162,12 +165,13 @@ def curve_caption(curve: pd.DataFrame, iterations: int) -> str:
         if why
         else ""
     )
-    hits = {t: speed_limit_at(curve[curve.task == t]) for t in tasks}
+    hits = {t: speed_limit_at(attempts[attempts.task == t]) for t in tasks}
     hits = {t: f for t, f in hits.items() if math.isfinite(f)}
     if hits:
         at = ", ".join(f"{t} {f:g} Hz" for t, f in hits.items())
         shown = "The demonstrated band is shaded, the dotted diagonal is the command, and a red "
-        shown += f"dashed line marks the lowest command that hit the speed limit ({at})"
+        shown += "dashed line marks the lowest command at which an attempt, at any iteration, "
+        shown += f"hit the speed limit ({at})"
     else:
         shown = "The demonstrated band is shaded and the dotted diagonal is the command; no "
         shown += "attempt hit the speed limit"
