@@ -599,3 +599,22 @@ def test_a_trials_stored_name_survives_moving_the_data_folder(tmp_path, monkeypa
     assert in_a not in others and len(others) == 3
     # a path outside the data folder keys by itself
     assert trial_name(spec(a)) != in_a
+
+
+def test_a_per_cycle_trials_stored_name_survives_moving_the_data_folder(tmp_path, monkeypatch):
+    """The per-cycle trials (chapter 10) are keyed like the protocol's: by where their model
+    file lies inside the data folder, not by the folder's absolute path."""
+    from vfilc.core import config
+    from vfilc.core.parallel import trial_name
+    from vfilc.runs.beyond import CycleTrial
+
+    def spec(root, model="m.pt"):
+        return CycleTrial("wiping", "h10cm", 1.4, 0, 4, 5, str(root / "models" / model), 7)
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    monkeypatch.setattr(config, "DATA_DIR", a)
+    in_a = trial_name(spec(a))
+    monkeypatch.setattr(config, "DATA_DIR", b)
+    assert trial_name(spec(b)) == in_a
+    assert trial_name(spec(b, model="n.pt")) != in_a
+    assert trial_name(spec(a)) != in_a  # outside the data folder: keyed by the path itself

@@ -43,7 +43,7 @@ from vfilc.core.config import (
     check_task,
 )
 from vfilc.ilc.extrapolation import estimate_slope, extrapolation_commands
-from vfilc.runs.experiment import TrialSpec
+from vfilc.runs.experiment import TrialSpec, data_relative_key
 from vfilc.runs.protocol import run_stage, trial_seed
 
 __all__ = [
@@ -145,6 +145,11 @@ class CycleTrial:
     @property
     def name(self) -> str:
         return f"{self.task}_per_cycle_{self.condition}_{self.f_cmd:g}Hz_t{self.trial}"
+
+    def store_key(self) -> dict:
+        """What names the stored trial: its fields, the model file relative to the data
+        folder (as :meth:`TrialSpec.store_key` has it), so a moved data folder keeps it."""
+        return data_relative_key(self, ("model_path",))
 
 
 def run_cycle_trial(spec: CycleTrial) -> pd.DataFrame:

@@ -48,6 +48,7 @@ from vfilc.learning.step import load_task_model
 from vfilc.sim.loop import TRAJECTORY_COLUMNS, autonomous_episode
 
 __all__ = [
+    "data_relative_key",
     "sampling_hz",
     "model_step_ticks",
     "Predictor",
@@ -336,6 +337,26 @@ def run_iteration(
     return Iteration(f_res, failure, traj, leader.step_times, metrics, hits, ep.states)
 
 
+def data_relative_key(spec: Any, path_fields: Sequence[str]) -> dict[str, Any]:
+    """A trial spec's fields as its stored result's name (``store_key``), the paths among
+    ``path_fields`` relative to the data folder where they lie in it (``<data>/...``), so that
+    a data folder moved or copied elsewhere (``VFILC_DATA``) keeps its trials; a path outside
+    it stays as it is."""
+    from dataclasses import asdict
+
+    from vfilc.core import config
+
+    root = Path(config.DATA_DIR).resolve()
+    out = asdict(spec)
+    for name in path_fields:
+        if out[name] is not None:
+            try:
+                out[name] = "<data>/" + Path(out[name]).resolve().relative_to(root).as_posix()
+            except ValueError:  # outside the data folder: the path itself
+                pass
+    return out
+
+
 @dataclass(frozen=True, kw_only=True)
 class TrialSpec:
     """Everything one trial needs; picklable, so trials can run in worker processes.  Built by
@@ -379,19 +400,7 @@ class TrialSpec:
         field, with the model file and the trajectory folder relative to the data folder where
         they lie in it, so that a data folder moved or copied elsewhere (``VFILC_DATA``) keeps
         its trials.  The store's own key holds the model files' contents."""
-        from dataclasses import asdict
-
-        from vfilc.core import config
-
-        root = Path(config.DATA_DIR).resolve()
-        out = asdict(self)
-        for name in ("model_path", "trajectory_dir"):
-            if out[name] is not None:
-                try:
-                    out[name] = "<data>/" + Path(out[name]).resolve().relative_to(root).as_posix()
-                except ValueError:  # outside the data folder: the path itself
-                    pass
-        return out
+        return data_relative_key(self, ("model_path", "trajectory_dir"))
 
     @classmethod
     def non_vfil(cls, **fields: Any) -> TrialSpec:
