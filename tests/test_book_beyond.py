@@ -324,8 +324,9 @@ def test_following_lines_name_the_range_and_the_failures():
     assert len(lines) == 3
     # VFILC's 0.96 at 1.0 Hz is within 5 %: the only command it follows
     assert lines[2] == (
-        "* **wiping, vfilc** follows the command within 5 % from 1 to 1 Hz (1 of 2 commands); "
-        "failed attempts: speed_limit 1, no_motion 1."
+        "* **wiping, vfilc** follows the command within 5 % at 1 Hz (its longest run of "
+        "neighbouring commands), at 1 of 2 commands in all; failed attempts: speed_limit 1, "
+        "no_motion 1."
     )
     assert lines[0].startswith("* **wiping, non_vfil** follows the command within 5 % at no")
 

@@ -204,12 +204,22 @@ def following_lines(curve: pd.DataFrame) -> str:
                 for _ in range(int(k.split(":")[1]))
             ]
         )
-        span = (
-            f"from {r.lowest:g} to {r.highest:g} Hz" if np.isfinite(r.lowest) else "at no command"
-        )
+        if not np.isfinite(r.lowest):
+            span = f"at no command (0 of {len(d)} commands)"
+        else:
+            run = (
+                f"at {r.lowest:g} Hz"
+                if r.lowest == r.highest
+                else (f"from {r.lowest:g} to {r.highest:g} Hz")
+            )
+            # the longest run of neighbouring commands, and the count over the whole grid
+            span = (
+                f"{run} (its longest run of neighbouring commands), at {r.followed} of "
+                f"{len(d)} commands in all"
+            )
         lines.append(
-            f"* **{r.task}, {r.stage}** follows the command within 5 % {span} "
-            f"({r.followed} of {len(d)} commands); failed attempts: {fails}."
+            f"* **{r.task}, {r.stage}** follows the command within 5 % {span}; "
+            f"failed attempts: {fails}."
         )
     return "\n".join(lines)
 
