@@ -195,3 +195,18 @@ def test_findings_show_the_all_trial_errors_beside_the_paired_ones():
     text = findings("wiping", t)
     assert f"errs by {all1:.3f} Hz over 3 of 3 trials" in text
     assert f"paired over the 2 trials that reached both, {e['|e| iteration 1']:.3f} Hz" in text
+
+
+def test_findings_say_when_no_trial_reached_the_last_iteration():
+    """Every trial stops after iteration 1: the line says so, with no 'n/a' and no pairing
+    over zero trials (the full run's 1.4 Hz h10cm, issue 19)."""
+    from vfilc.book.report import findings
+
+    t = _table(0.7, gains=("basic",))
+    drop = (t.gain_set == "basic") & (t.iteration > 1)
+    t.loc[drop, "success"] = False
+    t.loc[drop, "failure"] = "speed_limit"
+    text = findings("wiping", t)
+    line = next(x for x in text.splitlines() if x.startswith("* **"))
+    assert "no trial reached VFILC's iteration" in line
+    assert "n/a" not in line and "paired over the 0" not in line

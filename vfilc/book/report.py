@@ -203,6 +203,11 @@ def _error_line(r: pd.Series) -> str:
             f"{last} by {_hz(r['|e| last iteration'])}, over the same {both} of {n} trials"
             + (f", {paired}" if paired else "")
         )
+    elif nN == 0:  # nothing to pair: say so instead of printing n/a
+        line += (
+            f"plain VFIL (iteration 1) errs by {_hz(r['|e| iteration 1, all'])} over {n1} of "
+            f"{n} trials; no trial reached VFILC's iteration {last}"
+        )
     else:
         all_red = reduction(r["|e| iteration 1, all"], r["|e| last iteration, all"])
         line += (
@@ -215,7 +220,9 @@ def _error_line(r: pd.Series) -> str:
             + (f", {paired}" if paired else "")
         )
     nb = int(r["non-VFIL trials"])
-    return line + f"; non-VFIL errs by {_hz(r['|e| non-VFIL'])} ({nb} trials)."
+    return (
+        line + f"; non-VFIL errs by {_hz(r['|e| non-VFIL'])} ({nb} trial{'' if nb == 1 else 's'})."
+    )
 
 
 def findings(task: str, table: pd.DataFrame) -> str:
