@@ -210,3 +210,19 @@ def test_findings_say_when_no_trial_reached_the_last_iteration():
     line = next(x for x in text.splitlines() if x.startswith("* **"))
     assert "no trial reached VFILC's iteration" in line
     assert "n/a" not in line and "paired over the 0" not in line
+
+
+def test_grasp_failures_are_set_beside_the_successes_of_their_own_command():
+    from vfilc.book.report import findings
+
+    t = _table(0.7, gains=("basic",))
+    fail = (t.method == "vfilc") & (t.f_cmd == t.f_cmd.max()) & (t.iteration == 2)
+    t.loc[fail, "success"] = False
+    t.loc[fail, "failure"] = "grasp_lost"
+    f_cmd = float(t.f_cmd.max())
+    ok = t[(t.method == "vfilc") & (t.f_cmd == f_cmd) & t.success.astype(bool)]
+    text = findings("shaking", t)
+    line = text.split("grasp-related failures, by command: ", 1)[1].split("\n")[0]
+    assert line.startswith(f"at {f_cmd:g} Hz, {int(fail.sum())} (grasp_lost {int(fail.sum())})")
+    assert f"the successful attempts there at {ok.f_ref.mean():.2f} Hz" in line
+    assert "because" not in line and "speeds up" not in line

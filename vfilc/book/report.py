@@ -271,12 +271,18 @@ def findings(task: str, table: pd.DataFrame) -> str:
     vf = table[table.method == "vfilc"]
     grasp = vf[vf.failure.astype(str).str.startswith("grasp")]
     if len(grasp):
-        ok = vf[vf.success.astype(bool)]
-        text += (
-            f"\n\nThe grasp failures of VFILC came at a mean reference of "
-            f"{grasp.f_ref.mean():.2f} Hz (successful attempts: {ok.f_ref.mean():.2f} Hz): "
-            "the reference speeds up the whole motion, the approach and the grasp included."
-        )
+        # compared within each command: pooling the commands would set the failures of one
+        # beside the successes of another (issue 19); no cause is claimed
+        parts = []
+        for f_cmd, g in grasp.groupby("f_cmd"):
+            ok = vf[(vf.f_cmd == f_cmd) & vf.success.astype(bool)]
+            kinds = ", ".join(f"{k} {v}" for k, v in g.failure.astype(str).value_counts().items())
+            there = f"{ok.f_ref.mean():.2f} Hz" if len(ok) else "none succeeded"
+            parts.append(
+                f"at {f_cmd:g} Hz, {len(g)} ({kinds}) at a mean reference of "
+                f"{g.f_ref.mean():.2f} Hz, the successful attempts there at {there}"
+            )
+        text += "\n\nVFILC's grasp-related failures, by command: " + "; ".join(parts) + "."
     # 4. convergence against the measured slope
     lines = []
     for _, r in conv.iterrows():
