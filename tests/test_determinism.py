@@ -5,7 +5,8 @@ Each run is a fresh Python process with its own hash seed, so nothing may depend
 state.  Two machines are played on one: the second process asks every library for other
 kernels than the first (torch's default kernels instead of the machine's best, MKL's AVX2
 branch instead of its own choice, numba compiling for the generic or the host CPU, numpy
-with or without its AVX-512 loops), as another CPU would have them pick.
+with or without its AVX-512 loops, OpenBLAS's Nehalem kernels instead of the CPU's own),
+as another CPU would have them pick.
 ``vfilc.core.determinism`` pins every one of these choices, so the two must agree; with the pins
 off (``VFILC_UNPINNED=1``) the same two settings give other weights, which shows that the
 test can tell.  oneDNN's training kernels are pinned too (by default); with
@@ -43,13 +44,15 @@ MACHINE_A = {
     "NPY_DISABLE_CPU_FEATURES": "",
 }
 #: what an older or other CPU would pick: torch's portable kernels, MKL's AVX2 branch,
-#: oneDNN's AVX2 kernels, numba's generic target, numpy without its AVX-512 loops
+#: oneDNN's AVX2 kernels, numba's generic target, numpy without its AVX-512 loops, and
+#: OpenBLAS's Nehalem kernels (numpy's BLAS; no AVX2 CPU picks them by itself)
 MACHINE_B = {
     "ATEN_CPU_CAPABILITY": "default",
     "MKL_CBWR": "AVX2",
     "ONEDNN_MAX_CPU_ISA": "AVX2",
     "NUMBA_CPU_NAME": "generic",
     "NPY_DISABLE_CPU_FEATURES": "X86_V4,AVX512_ICL,AVX512_SPR",
+    "OPENBLAS_CORETYPE": "Nehalem",
 }
 
 

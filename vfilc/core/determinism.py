@@ -32,8 +32,11 @@ variable                          pinned to           why
 OpenBLAS (numpy's and scipy's BLAS) picks its kernels by CPU too and its core type must not
 be forced (some machines set ``OPENBLAS_CORETYPE`` so that it runs correctly); instead no
 BLAS call is left on the result path: the model step's products are explicit loops in
-:mod:`vfilc.learning.model`, the scenes' frame rotations MuJoCo's own ``mju_*`` or element-wise
-numpy.
+:mod:`vfilc.learning.step`, the scenes' frame rotations MuJoCo's own ``mju_*`` or element-wise
+numpy, and the frequency measure's moving average a left-to-right sum
+(:func:`vfilc.ilc.frequency.measure_frequency`; ``np.convolve`` sums through the BLAS dot
+product, and another kernel moved peaks by a sample).  The tests run a second process with
+OpenBLAS's Nehalem kernels, which no AVX2 CPU picks by itself, and compare the bits.
 
 Capped at AVX2, oneDNN trains the LSTM with its reference RNN, about 1.7 times slower than
 with its AVX-512 kernels (``make bench``).  That is the price of weights that are the same on

@@ -47,13 +47,23 @@ class FrequencyMeasurement:
 
 
 def _smooth(x: np.ndarray, width: int) -> np.ndarray:
-    """Centred moving average of odd ``width`` with edge padding."""
+    """Centred moving average of odd ``width`` with edge padding.
+
+    Each output is the window's samples summed left to right, then divided by ``width``: the
+    same operations, in the same order, as :class:`OnlineCycleDetector` (so its smoothed
+    samples equal these bit for bit) and on every CPU.  ``np.convolve`` is not used: it sums
+    through the BLAS dot product, whose kernel OpenBLAS picks per CPU, and a last-bit
+    difference in a flat-topped (quantised) peak moves that peak by a sample.
+    """
     if width <= 1:
         return x
     pad = width // 2
     xp = np.pad(x, pad, mode="edge")
-    kernel = np.full(width, 1.0 / width)
-    return np.convolve(xp, kernel, mode="valid")
+    n = x.size
+    acc = xp[:n].copy()
+    for j in range(1, width):
+        acc += xp[j : j + n]
+    return acc / width
 
 
 def measure_frequency(
