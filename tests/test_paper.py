@@ -244,3 +244,18 @@ def test_a_reduction_paired_over_fewer_trials_gives_the_all_trial_figure_beside_
     # paired: 0.2 -> 0.02 (90 %); all: 0.3 (2 trials) -> 0.02 (1 trial), 93 %
     assert "paired over the 1 of 2 trials" in basis
     assert "over all trials that succeeded at each (iteration 1: 2, iteration 3: 1) 93 %" in basis
+
+
+def test_a_settings_interval_does_not_depend_on_the_other_tasks_in_the_tables():
+    """Each setting draws from its own generator: the wiping rows get the same intervals
+    whether the tables hold wiping alone (its chapter) or every task (the summary)."""
+    from vfilc.book.paper import bootstrap_tables
+
+    wiping = _trials([0.2, 0.2, 0.2, 0.2], [0.02, 0.1, 0.18, 0.3])
+    other = _trials([0.3, 0.1, 0.2], [0.1, 0.05, 0.1]).assign(f_cmd=2.0)
+    alone = bootstrap_tables({"wiping": wiping}, 30)
+    together = bootstrap_tables({"mixing": other, "wiping": wiping, "shaking": other}, 30)
+    for a, b in zip(alone, together, strict=True):
+        pd.testing.assert_frame_equal(a["wiping"], b["wiping"])
+    # and the draws do resample: not every draw is the table itself
+    assert any(not d["wiping"].equals(alone[0]["wiping"]) for d in alone[1:])

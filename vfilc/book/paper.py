@@ -25,6 +25,7 @@ together.  The draws come from a fixed seed, so the interval is as reproducible 
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -206,6 +207,21 @@ _USED = [*_SETTING, "trial", "iteration", "attempt", "n_iterations", "f_res", "s
          "failure", "spillage_g"]  # fmt: skip
 
 
+def _setting_rng(seed: int, task: str, setting: tuple) -> np.random.Generator:
+    """The generator of one setting's draws: seeded by ``seed``, the task and the setting's
+    values, so a setting draws the same trials whichever other tasks or settings are in the
+    tables (the summary's row and the task chapter's give the same interval)."""
+    parts = [task]
+    for v in setting:
+        if isinstance(v, (float, np.floating)):
+            parts.append("nan" if math.isnan(v) else repr(float(v)))
+        else:
+            parts.append(str(v))
+    text = "|".join(parts)
+    words = np.frombuffer(hashlib.sha256(text.encode()).digest(), dtype="<u4")
+    return np.random.default_rng([seed, *(int(w) for w in words)])
+
+
 def bootstrap_tables(
     tables: Mapping[str, pd.DataFrame], n_boot: int, seed: int = _BOOT_SEED
 ) -> list[dict[str, pd.DataFrame]]:
@@ -213,28 +229,31 @@ def bootstrap_tables(
 
     A trial (its every attempt) is the unit: each setting's ``n`` trials are replaced by
     ``n`` drawn with replacement, renumbered ``0..n-1`` so that a trial drawn twice counts
-    twice.  Deterministic for a given ``seed`` (numpy's PCG64: integers only).
+    twice.  Each setting has its own generator (:func:`_setting_rng`: ``seed``, task and
+    setting), so its draws do not depend on what else is in ``tables``.  Deterministic for a
+    given ``seed`` (numpy's PCG64: integers only).
     """
-    rng = np.random.default_rng(seed)
     tables = {
         task: t[[c for c in _USED if c in t]].reset_index(drop=True) for task, t in tables.items()
     }
-    # per task: per setting, per trial, the row positions of the trial's attempts
-    groups: dict[str, list[list[np.ndarray]]] = {}
+    # per task: per setting, per trial, the row positions of the trial's attempts, and the
+    # setting's n_boot draws of trial indices
+    groups: dict[str, list[tuple[list[np.ndarray], np.ndarray]]] = {}
     for task, t in tables.items():
         settings = []
-        for _, s in t.groupby(_SETTING, sort=True, dropna=False) if len(t) else []:
+        for key, s in t.groupby(_SETTING, sort=True, dropna=False) if len(t) else []:
             trials = s.groupby("trial", sort=True).indices  # trial -> positions within s
-            settings.append([np.asarray(s.index[ix]) for _, ix in sorted(trials.items())])
+            rows = [np.asarray(s.index[ix]) for _, ix in sorted(trials.items())]
+            picks = _setting_rng(seed, task, key).integers(0, len(rows), size=(n_boot, len(rows)))
+            settings.append((rows, picks))
         groups[task] = settings
     out = []
-    for _ in range(n_boot):
+    for b in range(n_boot):
         draw = {}
         for task, t in tables.items():
             parts, labels = [], []
-            for trials in groups[task]:
-                pick = rng.integers(0, len(trials), size=len(trials))
-                for new, k in enumerate(pick):
+            for trials, picks in groups[task]:
+                for new, k in enumerate(picks[b]):
                     parts.append(trials[k])
                     labels.append(np.full(len(trials[k]), new))
             if not parts:
