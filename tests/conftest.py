@@ -8,7 +8,24 @@ there is one; ``MUJOCO_GL=osmesa pytest`` (package libosmesa6) also works.
 """
 
 import os
+from pathlib import Path
 
-import vfilc  # noqa: F401 - first: pins the CPU-dependent library choices (vfilc.core.determinism)
+import pytest
+
+import vfilc  # noqa: F401 - before numpy, torch or numba load: pins their CPU choices
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+_ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="session")
+def paper_tex() -> Path:
+    """The paper's LaTeX source, in ``shared/paper/`` beside the checkout or one folder up
+    (a worktree); the test is skipped where it is not there."""
+    for up in (_ROOT.parent, _ROOT.parent.parent):
+        path = up / "shared" / "paper" / "vfilc-paper.tex"
+        if path.exists():
+            return path
+    pytest.skip("the paper's LaTeX is not beside the project")

@@ -11,11 +11,6 @@ from vfilc.book.reproduce import source_notebooks
 from vfilc.core.config import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
-PAPER = next(
-    (p / "shared" / "paper" / "vfilc-paper.tex" for p in (ROOT.parent, ROOT.parent.parent)
-     if (p / "shared" / "paper" / "vfilc-paper.tex").exists()),
-    ROOT.parent / "shared" / "paper" / "vfilc-paper.tex",
-)  # fmt: skip
 
 
 def test_captions_must_name_the_papers_figure_or_say_there_is_none():
@@ -31,9 +26,8 @@ def test_captions_must_name_the_papers_figure_or_say_there_is_none():
         _check_caption("a", "  ")
 
 
-@pytest.mark.skipif(not PAPER.exists(), reason="the paper's LaTeX is not beside the project")
-def test_paper_figure_numbers_follow_the_latex():
-    tex = PAPER.read_text(encoding="utf-8")
+def test_paper_figure_numbers_follow_the_latex(paper_tex):
+    tex = paper_tex.read_text(encoding="utf-8")
     captions = re.findall(r"\\begin\{figure\}.*?\\caption\{([^}]*)", tex, re.DOTALL)
     assert len(captions) == len(PAPER_FIGURES)
     assert "wiping" in captions[9] and "frequencies" in captions[9]  # Fig. 10

@@ -3,7 +3,6 @@ the table built from a run's comparison without a number of its own."""
 
 import math
 from collections import Counter
-from pathlib import Path
 
 import nbformat
 import pandas as pd
@@ -25,20 +24,11 @@ from vfilc.book.figure_map import (
 from vfilc.book.paper import fmt_with_interval, paper_results, results_table
 from vfilc.core.config import ConfigError
 
-ROOT = Path(__file__).resolve().parent.parent
-PAPER = next(
-    (p / "shared" / "paper" / "vfilc-paper.tex" for p in (ROOT.parent, ROOT.parent.parent)
-     if (p / "shared" / "paper" / "vfilc-paper.tex").exists()),
-    ROOT.parent / "shared" / "paper" / "vfilc-paper.tex",
-)  # fmt: skip
-
-
 # --- the map against the paper and the book ----------------------------------------------
 
 
-@pytest.mark.skipif(not PAPER.exists(), reason="the paper's LaTeX is not beside the project")
-def test_every_figure_of_the_papers_latex_is_in_the_map_exactly_once():
-    figs = latex_figures(PAPER.read_text(encoding="utf-8"))
+def test_every_figure_of_the_papers_latex_is_in_the_map_exactly_once(paper_tex):
+    figs = latex_figures(paper_tex.read_text(encoding="utf-8"))
     assert len(figs) == len(PAPER_FIGURES) == 17
     in_map = Counter(f.label for f in FIGURE_MAP)
     for f in figs:

@@ -316,3 +316,11 @@ def test_schedule_refuses_bad_parameters_by_name(change, name):
     good = learning.schedule_for("ci")
     with pytest.raises(ConfigError, match=name):
         dataclasses.replace(good, **change)
+
+
+def test_asking_whether_a_model_is_trained_creates_nothing(tmp_path, monkeypatch):
+    monkeypatch.setattr(learning, "DATA_DIR", tmp_path)
+    write_demos(tmp_path, "shaking", [0.8, 1.2])
+    tiny = dataclasses.replace(PROFILES["ci"], epochs=4, window_s=2.0, num_layers=1)
+    assert not learning.is_trained("shaking", "vfilc", tiny)
+    assert not (tmp_path / "models").exists()

@@ -223,7 +223,9 @@ def _demos_fingerprint(demos: Sequence[tuple[pd.DataFrame, float, str]]) -> str:
     return h.hexdigest()[:16]
 
 
-def _store(task: str, method: str, schedule: TrainingSchedule, fingerprint: str) -> Store:
+def _store(
+    task: str, method: str, schedule: TrainingSchedule, fingerprint: str, readonly: bool = False
+) -> Store:
     config = {"task": task, "method": method, "schedule": asdict(schedule), "demos": fingerprint}
     return Store.for_config(
         DATA_DIR / "models",
@@ -231,6 +233,7 @@ def _store(task: str, method: str, schedule: TrainingSchedule, fingerprint: str)
         config,
         code=stage_code_key("models"),
         regenerate=f"make reproduce (or delete data/models/{task}_{method})",
+        readonly=readonly,
     )
 
 
@@ -240,6 +243,7 @@ def _model_store(
     profile: str | Profile,
     demos_dir: Path | None,
     label_noise: float | None = None,
+    readonly: bool = False,
 ):
     spec = check_task(task)
     method = check_method(method)
@@ -250,7 +254,7 @@ def _model_store(
         method,
         schedule,
         demos,
-        _store(spec.name, method, schedule, _demos_fingerprint(demos)),
+        _store(spec.name, method, schedule, _demos_fingerprint(demos), readonly),
     )
 
 
@@ -322,8 +326,9 @@ def is_trained(
     demos_dir: Path | None = None,
     label_noise: float | None = None,
 ) -> bool:
-    """Whether the model of ``task`` for ``method`` and ``profile`` is in the cache."""
-    *_, store = _model_store(task, method, profile, demos_dir, label_noise)
+    """Whether the model of ``task`` for ``method`` and ``profile`` is in the cache (only a
+    look: the store is opened read-only, so nothing is created on disk)."""
+    *_, store = _model_store(task, method, profile, demos_dir, label_noise, readonly=True)
     return (store.path / "model.pt").exists()
 
 

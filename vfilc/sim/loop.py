@@ -325,13 +325,19 @@ class _BilateralRecorder(OperatorHand):
         self.true_contact = true_contact
         self.rows: list[tuple] = []
 
+    def start(self, env, n_ticks: int) -> None:
+        super().start(env, n_ticks)
+        fol = self.scene.follower
+        self._fq, self._fd = np.array(fol.qpos), np.array(fol.dof)
+        self._zero = np.zeros(_N)
+
     def record(self, k: int, t: float) -> None:
         if k % self.log_every:
             return
         m, d, ctrl = self.scene.model, self._d, self.controller
         lead, fol = self.scene.leader, self.scene.follower
         lo, fo = ctrl.leader, ctrl.follower
-        zero = np.zeros(_N)
+        zero = self._zero  # one array, shared by the rows that keep it and never written
         ext_f = -contact_torque(m, d, fol) if self.true_contact and d.ncon else zero
         tau_h = d.qfrc_applied[self._ld] if self.operator is not None else zero
         self.rows.append(
@@ -346,9 +352,9 @@ class _BilateralRecorder(OperatorHand):
                 lo.tau_cmd.copy(),
                 fo.tau_cmd.copy(),
                 d.qpos[self._lq],
-                d.qpos[list(fol.qpos)],
+                d.qpos[self._fq],
                 d.qvel[self._ld],
-                d.qvel[list(fol.dof)],
+                d.qvel[self._fd],
                 -tau_h,
                 ext_f,
                 d.qpos[lead.locked_qpos],
