@@ -97,6 +97,13 @@ def test_classification_rule_on_sequences_by_hand():
     # shrinking slowly with alternating sign, late |e| 0.13*0.9^9 = 0.05 > tol -> oscillating
     obs = classify_convergence(_table([0.13 * (-0.9) ** k, -0.1 * (-0.9) ** k]), noise)
     assert obs.verdict == "oscillating" and obs.flip_fraction == 1.0 and obs.k == 3
+    # a swing of constant size, a little wider late (RMS 0.101 -> 0.105, by less than the
+    # tolerance 0.03): oscillating, not diverging
+    obs = classify_convergence(_table([0.1 * (-1.0) ** k * (1 + 0.006 * k)]), noise)
+    assert obs.rms_late > obs.rms_early and obs.verdict == "oscillating"
+    # a swing that grows by more than the tolerance (RMS 0.11 -> 0.19) is diverging
+    obs = classify_convergence(_table([0.1 * (-1.0) ** k * 1.08**k]), noise)
+    assert obs.rms_late - obs.rms_early > 0.03 and obs.verdict == "diverging"
     # shrinking slowly on one side -> not settled
     assert classify_convergence(_table([0.13 * 0.95**k]), noise).verdict == "not_settled"
     # pure noise about the command is converged

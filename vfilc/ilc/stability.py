@@ -184,8 +184,9 @@ def classify_convergence(
     number of iterations and ``k = max(1, n // 3)``, the rule, in order:
 
     1. **diverging** if the RMS error of the last ``k`` iterations exceeds
-       both that of the first ``k`` and the tolerance ``k_noise * noise_hz``:
-       it grew, and beyond what noise explains;
+       that of the first ``k`` by more than the tolerance ``k_noise * noise_hz``:
+       it grew, by more than noise explains (an oscillation of constant size
+       is not diverging: it falls to rule 3);
     2. **converged** if the late RMS error is within the tolerance;
     3. **oscillating** if at least half of the successive pairs of errors in
        the second half of the iterations change sign: still away from the
@@ -220,7 +221,7 @@ def classify_convergence(
         flips += int(np.sum(x[1:] * x[:-1] < 0))
     flip = flips / pairs if pairs else math.nan
     tol = kn * noise
-    if rms_late > max(rms_early, tol):
+    if rms_late > rms_early + tol:
         verdict = "diverging"
     elif rms_late <= tol:
         verdict = "converged"
