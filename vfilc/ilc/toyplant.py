@@ -3,7 +3,9 @@
 In the paper the plant is the whole robot: the learned model, stepped at
 ``f_ref F / f0``, moves the follower against the task, and the real motion
 frequency ``f_res`` comes out lower than asked at extrapolated speeds (for
-wiping at 1.4 Hz, plain VFIL reached about 1.27 Hz).  This module replaces
+wiping at 1.4 Hz the paper reports a mean absolute error of 0.13 Hz at the first
+iteration, plain VFIL's; the map below is set to fall short by about as much there,
+1.27 Hz).  This module replaces
 that chain with a known static map
 
     f_res = f_sat * tanh(f_ref / f_sat) + noise,

@@ -128,7 +128,8 @@ class TrainingSchedule:
     window-step at the same cost in batches of 5 as of 20, so four times the updates come
     free; and at most ``epochs`` epochs, fewer where the loss levels off (:class:`PlateauStop`:
     ``patience``, ``min_improvement``), ending on ``final_epochs`` epochs at ``final_lr_factor``
-    times the rate.  The ``paper`` profile runs the paper's schedule to its end.
+    times the rate.  The ``paper`` profile runs the paper's stated schedule (epochs, rate,
+    batch, layers, units) to its end, with the project's own label and input noise.
 
     It is the one description of how a model trains: :func:`train` takes it whole, and the
     model store of :mod:`vfilc.learning.training` keys on its fields.
