@@ -135,7 +135,7 @@ def test_stability_agreement_counts_definite_predictions_that_match():
     )
     assert stability_agreement(pts) == (
         "With the basic gains, 4 operating points have an observation; 3 of them a definite "
-        "prediction, and prediction and observation agree on 2. 1 lie within two standard "
+        "prediction, and prediction and observation agree on 2. 1 lies within two standard "
         "errors of the stability limit (predicted *uncertain*)."
     )
 

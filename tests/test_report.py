@@ -226,3 +226,17 @@ def test_grasp_failures_are_set_beside_the_successes_of_their_own_command():
     assert line.startswith(f"at {f_cmd:g} Hz, {int(fail.sum())} (grasp_lost {int(fail.sum())})")
     assert f"the successful attempts there at {ok.f_ref.mean():.2f} Hz" in line
     assert "because" not in line and "speeds up" not in line
+
+
+def test_an_upper_bound_of_the_paper_departs_only_when_ours_lies_above_it():
+    """The paper's 0.05 Hz 'below' bound: ours at 0.008 Hz meets it and is not listed, ours
+    at 0.07 Hz lies above it by more than the rule's share and is."""
+    from vfilc.book.report import departures
+
+    cmp = _cmp(("0.6 Hz", "mean abs frequency error (upper bound)", 0.05, 0.008, "Hz"),
+               ("1.0 Hz", "mean abs frequency error (upper bound)", 0.05, 0.07, "Hz"),
+               ("1.4 Hz", "error", 0.05, 0.008, "Hz"))  # fmt: skip
+    text = departures("wiping", cmp, _table(0.7).assign(f_cmd=1.4))
+    assert "0.6 Hz, mean abs" not in text
+    assert "1.0 Hz, mean abs frequency error (upper bound): paper 0.05 Hz, ours 0.07 Hz" in text
+    assert "1.4 Hz, error: paper 0.05 Hz, ours 0.008 Hz" in text  # not a bound: both ways

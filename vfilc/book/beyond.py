@@ -485,6 +485,11 @@ def operating_points(
     return pd.DataFrame(rows)
 
 
+def _lie(n: int) -> str:
+    """``"1 lies"``, ``"3 lie"``."""
+    return f"{n} lies" if n == 1 else f"{n} lie"
+
+
 def stability_agreement(points: pd.DataFrame, gain_set: str = "basic") -> str:
     """One paragraph on :func:`operating_points`: with ``gain_set``, how many operating points
     have an observation, how many a definite prediction, on how many the two agree, and how
@@ -495,6 +500,6 @@ def stability_agreement(points: pd.DataFrame, gain_set: str = "basic") -> str:
     return (
         f"With the {gain_set} gains, {len(b)} operating points have an observation; "
         f"{len(scored)} of them a definite prediction, and prediction and observation agree on "
-        f"{agree}. {int((b.predicted == 'uncertain').sum())} lie within two standard errors of "
+        f"{agree}. {_lie(int((b.predicted == 'uncertain').sum()))} within two standard errors of "
         "the stability limit (predicted *uncertain*)."
     )

@@ -111,7 +111,7 @@ def describe_counts(pc: pd.DataFrame, *, at: str = "its iteration") -> str:
     ran = f"{lo}" if lo == hi else f"{lo} to {hi}"
     fewer, one = int((pc.n < pc.ran).sum()), int((pc.n == 1).sum())
     text = f"each point the mean over the trials that succeeded at {at}, of the {ran} "
-    text += "trials its setting ran"
+    text += "trial its setting ran" if lo == hi == 1 else "trials its setting ran"
     if fewer:
         text += f"; {fewer} of the {len(pc)} points rest on fewer, their number beside them"
     else:

@@ -179,11 +179,11 @@ def _hz(x: float) -> str:
 
 
 def _change(reduction: float) -> str:
-    """``"a 66 % reduction"``, or ``"the error 149 % larger"`` for a negative one."""
+    """``"a reduction of 66 %"``, or ``"the error 149 % larger"`` for a negative one."""
     if not math.isfinite(reduction):
         return ""
     return (
-        f"a {reduction:.0f} % reduction"
+        f"a reduction of {reduction:.0f} %"
         if reduction >= 0
         else f"the error {-reduction:.0f} % larger"
     )
@@ -342,7 +342,8 @@ def departure_rule() -> str:
         "before a number of successes, as the share of the attempts that failed so, by the "
         f"same {RATE_POINTS:g} points; any other number off by more than "
         f"{100 * RELATIVE:.0f} % of the paper's value, or of {floors} (1 in any other unit) "
-        "where the paper's is smaller; and every row of ours that cannot be computed"
+        "where the paper's is smaller, and a value the paper gives as an upper bound only "
+        "when ours lies above it by that much; and every row of ours that cannot be computed"
     )
 
 
@@ -373,7 +374,10 @@ def _departure(r) -> str | None:
             return None
         gap = f", {_points(o, p)}"
     else:
-        if abs(o - p) <= RELATIVE * max(abs(p), FLOOR.get(r.unit, 1.0)):
+        tol = RELATIVE * max(abs(p), FLOOR.get(r.unit, 1.0))
+        # the paper's "below p": ours departs only above it
+        off = o - p if "(upper bound)" in str(r.metric) else abs(o - p)
+        if off <= tol:
             return None
         gap = ""
     return f"{head}, ours {_plain(o, r.unit)}{_interval(r)}{gap} ({r.basis})."

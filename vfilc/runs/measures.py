@@ -283,5 +283,5 @@ def grasp_failures(df: pd.DataFrame) -> Ours:
     return Ours(
         float(n),
         f"grasp_failure of {len(df)} attempts, {int(df['success'].sum())} successful; besides, "
-        f"{lost} tubes lost after the grasp (grasp_lost)",
+        f"{lost} {'tube' if lost == 1 else 'tubes'} lost after the grasp (grasp_lost)",
     )
