@@ -325,10 +325,26 @@ def test_following_lines_name_the_range_and_the_failures():
     # VFILC's 0.96 at 1.0 Hz is within 5 %: the only command it follows
     assert lines[2] == (
         "* **wiping, vfilc** follows the command within 5 % at 1 Hz (its longest run of "
-        "neighbouring commands), at 1 of 2 commands in all; failed attempts: speed_limit 1, "
-        "no_motion 1."
+        "neighbouring commands), at 1 of 2 commands in all; failed attempts at this stage: "
+        "speed_limit 1, no_motion 1."
     )
     assert lines[0].startswith("* **wiping, non_vfil** follows the command within 5 % at no")
+
+
+def test_following_lines_say_where_no_trial_reached_the_stage():
+    """At 1.2 Hz both VFILC trials stop in iteration 1: the last stage has no attempt there,
+    and the line says so instead of counting no failure."""
+    att = _hand_attempts()
+    att = att[~((att.f_cmd == 1.2) & (att.method == "vfilc") & (att.iteration == 2))]
+    att.loc[(att.f_cmd == 1.2) & (att.method == "vfilc"), ["f_res", "success", "failure"]] = [
+        np.nan, False, "no_motion"
+    ]  # fmt: skip
+    _, curve = extrapolation_curves({"wiping": att})
+    last = following_lines(curve).splitlines()[2]
+    assert last.endswith(
+        "failed attempts at this stage: speed_limit 1; at 1.2 Hz no trial reached this stage "
+        "(each stopped at an earlier iteration, whose failures are not counted here)."
+    ), last
 
 
 def test_stacked_tables_and_their_trial_counts():

@@ -185,6 +185,13 @@ def curve_caption(curve: pd.DataFrame, attempts: pd.DataFrame, iterations: int) 
     )
 
 
+def _hz_list(freqs: list[float]) -> str:
+    """``"0.3 Hz"``, ``"0.3 and 0.5 Hz"``, ``"0.3, 0.5 and 2 Hz"``."""
+    parts = [f"{f:g}" for f in freqs]
+    text = parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
+    return f"{text} Hz"
+
+
 def following_lines(curve: pd.DataFrame) -> str:
     """Markdown, one item per task and stage: the commands where the stage follows the
     command within 5 % (:func:`vfilc.ilc.extrapolation.following_range`), and what failed."""
@@ -217,9 +224,16 @@ def following_lines(curve: pd.DataFrame) -> str:
                 f"{run} (its longest run of neighbouring commands), at {r.followed} of "
                 f"{len(d)} commands in all"
             )
+        unreached = sorted(float(f) for f in d.loc[d["attempts"] == 0, "f_cmd"])
+        stopped = (
+            f"; at {_hz_list(unreached)} no trial reached this stage (each stopped at an "
+            "earlier iteration, whose failures are not counted here)"
+            if unreached
+            else ""
+        )
         lines.append(
             f"* **{r.task}, {r.stage}** follows the command within 5 % {span}; "
-            f"failed attempts: {fails}."
+            f"failed attempts at this stage: {fails}{stopped}."
         )
     return "\n".join(lines)
 
