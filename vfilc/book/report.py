@@ -425,9 +425,10 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
         )
         if top is not None and top.f_res < f_hi:
             why.append(
-                f"No successful attempt with a reference from {f_hi:g} to {2 * f_hi:g} Hz "
-                f"reached the command: the fastest moved at {top.f_res:.3f} Hz (reference "
-                f"{top.f_ref:.3f} Hz)."
+                f"No successful attempt with a reference at or above the command (up to twice "
+                f"it; the {len(near)} such attempts had references from {near.f_ref.min():.3f} "
+                f"to {near.f_ref.max():.3f} Hz) reached the command: the fastest moved at "
+                f"{top.f_res:.3f} Hz (reference {top.f_ref:.3f} Hz)."
             )
             past = near[near.f_ref > top.f_ref]
             if len(past) >= 3 and past.f_res.median() < top.f_res - 0.05:
@@ -444,11 +445,14 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
         )
         wild = ok[ok.f_res > 2.0 * f_hi]
         if len(wild):
+            n, before = len(wild), int((wild.iteration < wild.n_iterations).sum())
+            was = "successful attempt was" if n == 1 else "successful attempts were"
             why.append(
-                f"{len(wild)} successful attempts were measured above {2 * f_hi:g} Hz "
-                f"(up to {wild.f_res.max():.2f} Hz): a fast small motion of the measuring "
-                "joint that the task's criterion counts as its periodic motion; they are kept "
-                "as measured, and each sends the next reference far down."
+                f"{n} {was} measured above {2 * f_hi:g} Hz (up to {wild.f_res.max():.2f} Hz, "
+                "more than twice the fastest command): the task's criterion counted their "
+                "motion of the measuring joint as its periodic motion, and they are kept as "
+                f"measured; {before} of them came before their trial's last iteration, so "
+                "equation 1 set the next reference far below the command."
             )
     if "spillage_g" in table.columns:
         per = table.groupby(["method", "condition", "f_cmd", "trial"]).spillage_g.sum()

@@ -129,5 +129,6 @@ def clip_summary(task: str) -> str:
     f = max(spec.trial_freqs)
     return (
         f"trial 0 at {f:g} Hz on {spec.conditions[0]}: VFIL (iteration 1), VFILC's last "
-        "iteration (basic gains) and the non-VFIL baseline"
+        "successful attempt, or its last attempt where none succeeded (basic gains), and the "
+        "non-VFIL baseline"
     )
