@@ -416,12 +416,16 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
     ok = vf[vf.success.astype(bool)]
     why = []
     if len(ok):
-        first = ok[ok.iteration == 1].f_res
+        # iteration 1 runs at the command with the trial's seed, whatever the gains: the gain
+        # sets repeat the same runs, so each (condition, trial, attempt) counts once
+        runs = ok[ok.iteration == 1].drop_duplicates(["condition", "trial", "attempt"])
+        first = runs.f_res
         near = ok[(ok.f_ref >= f_hi) & (ok.f_ref <= 2.0 * f_hi)]
         top = near.loc[near.f_res.idxmax()] if len(near) else None
         why.append(
             f"At {f_hi:g} Hz plain VFIL (iteration 1) moved at {first.mean():.3f} Hz on average "
-            f"({len(first)} attempts, {first.min():.3f} to {first.max():.3f} Hz)."
+            f"({len(first)} distinct successful runs, {first.min():.3f} to {first.max():.3f} "
+            "Hz; every gain set's first iteration is the same run)."
         )
         if top is not None and top.f_res < f_hi:
             why.append(
