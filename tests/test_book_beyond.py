@@ -537,3 +537,18 @@ def test_d_filter_summary_predicts_with_and_without_the_filter_by_hand():
     assert summary.loc["a = 0.6", "rho"] < summary.loc["off", "rho"]
     assert (summary["success rate (%)"] == 100).all()
     assert set(summary.predicted) <= {"converges", "uncertain", "diverges"}
+
+
+def test_the_stability_maps_caption_counts_what_it_draws():
+    """Two wiping commands, one without a slope and one off the axis; one shaking command:
+    the caption says which are drawn, where each task sits, and what the axis cuts off."""
+    from vfilc.book.beyond import stability_map_caption
+
+    pts = pd.DataFrame({"task": ["wiping", "wiping", "wiping", "shaking"],
+                        "slope": [0.5, np.nan, -0.3, 0.8]})  # fmt: skip
+    curve = pd.DataFrame({"task": ["wiping"] * 8 + ["shaking"],
+                          "f_cmd": [0.3, 0.3, 0.6, 0.6, 1.0, 1.0, 1.4, 1.4, 2.0]})  # fmt: skip
+    text = stability_map_caption(pts, (0.02, 1.6), curve)
+    assert "wiping above the dashed line (2 of its 4 commands)" in text
+    assert "shaking below the dashed line (1 of its 1 command)" in text
+    assert "1 of them lies outside the slope axis (0.02 to 1.6) and is not seen" in text
