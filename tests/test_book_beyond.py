@@ -487,8 +487,10 @@ def test_per_cycle_summary_sets_the_two_laws_side_by_side():
     assert r.loc[LAWS[1], "failures"] == "speed_limit 1"
     assert per_cycle_lines(s) == (
         "* **wiping**: in the first iteration the per-cycle law's real frequency erred by "
-        "0.100 Hz against 0.300 Hz for plain VFIL; success rates 67 % and 75 %."
+        "0.100 Hz against 0.300 Hz for plain VFIL (means over 1 and 2 successful attempts, of "
+        "trials that need not be the same); success rates 67 % and 75 %."
     )
+    assert r["successes at iteration 1"].tolist() == [2, 1]
     # a law whose first iteration never succeeded has no error: said so, never "nan Hz"
     failed = att.assign(success=False, failure="speed_limit")
     s = per_cycle_summary(failed, {"wiping": proto}, {"wiping": 1.4}, 2, 2)

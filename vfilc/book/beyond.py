@@ -355,6 +355,7 @@ def per_cycle_summary(
                     "attempts": len(d),
                     "success rate (%)": round(100 * d.success.astype(bool).mean(), 1),
                     "|f_cmd - f_res| iteration 1": e.get(1, np.nan),
+                    "successes at iteration 1": int((ok.iteration == 1).sum()),
                     f"|f_cmd - f_res| iteration {n_iterations}": e.get(n_iterations, np.nan),
                     "failures": fmt_failures(d.failure[~d.success.astype(bool)]),
                 }
@@ -370,10 +371,12 @@ def per_cycle_lines(summary: pd.DataFrame) -> str:
         r = summary[summary.task == task].set_index("law")
         c1 = r.columns[r.columns.str.startswith("|f_cmd - f_res| iteration 1")][0]
         cycle, plain = float(r.loc[LAWS[1], c1]), float(r.loc[LAWS[0], c1])
+        n_c, n_p = (int(r.loc[law, "successes at iteration 1"]) for law in (LAWS[1], LAWS[0]))
         if math.isfinite(cycle) and math.isfinite(plain):
             first = (
                 f"in the first iteration the per-cycle law's real frequency erred by "
-                f"{cycle:.3f} Hz against {plain:.3f} Hz for plain VFIL"
+                f"{cycle:.3f} Hz against {plain:.3f} Hz for plain VFIL (means over {n_c} and "
+                f"{n_p} successful attempts, of trials that need not be the same)"
             )
         else:  # a law without a successful first iteration has no error to give
             said = [
