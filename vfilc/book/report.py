@@ -466,6 +466,17 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
             f"Spilled per trial on average: {each}. The scene is reset between iterations, so "
             "a trial's spill is the sum of its attempts' own."
         )
+    nv_ok = table[(table.method == "non_vfil") & table.success.astype(bool)]
+    if len(nv_ok):
+        g = nv_ok.groupby("f_cmd").f_res
+        each = "; ".join(
+            f"label {f:g} Hz: {m:.3f} Hz ({n} attempt{'' if n == 1 else 's'})"
+            for f, m, n in zip(g.mean().index, g.mean(), g.size(), strict=True)
+        )
+        why.append(
+            f"The non-VFIL baseline, told the command as its label, moved at (mean of its "
+            f"successful attempts) {each}."
+        )
     nv = table[(table.method == "non_vfil") & np.isclose(table.f_cmd, f_hi)]
     if len(nv) and not nv.success.astype(bool).any():
         why.append(
