@@ -182,6 +182,21 @@ def main(argv=None) -> int:
     p.add_argument(
         "--train-seed", type=int, default=None, help="training seed (default: the profile's)"
     )
+    p.add_argument(
+        "--lr-schedule",
+        choices=("constant", "cosine"),
+        default="constant",
+        help="cosine: every budget is a run of its own (its rates depend on its length), "
+        "files get 'cos' after the tag",
+    )
+    p.add_argument(
+        "--eval-model",
+        type=Path,
+        default=None,
+        help="only evaluate this model file (e.g. a profile run's model.pt), as budget "
+        "--budgets of tag --eval-tag",
+    )
+    p.add_argument("--eval-tag", default="_given")
     p.add_argument("--skip-eval", action="store_true")
     p.add_argument("--summary", action="store_true", help="print the table of OUT's CSVs")
     p.add_argument(
@@ -204,6 +219,11 @@ def main(argv=None) -> int:
     print(f"vfilc from {vfilc.__file__}, DATA_DIR {DATA_DIR}, out {out}", flush=True)
 
     spec = check_task(TASK)
+    if args.eval_model is not None:
+        E = budgets[0]
+        shutil.copy(args.eval_model, out / f"model{args.eval_tag}_e{E}.pt")
+        evaluate(E, out, spec, f_refs, seeds, {}, args.eval_tag)
+        return 0
     if args.issue_model:
         from vfilc.learning.training import train_task_model
         from vfilc.learning.model import load_model
@@ -232,8 +252,12 @@ def main(argv=None) -> int:
     print(f"{len(demos)} demos: train {ids['train']}\nheld out {ids['held']}", flush=True)
     ins, outs = build_dataset(train_demos, TASK, "vfilc")
     h_ins, h_outs = build_dataset(held_demos, TASK, "vfilc")
-    base = dataclasses.replace(schedule_for("full"), plateau_stop=args.plateau)
+    base = dataclasses.replace(
+        schedule_for("full"), plateau_stop=args.plateau, lr_schedule=args.lr_schedule
+    )
     tag = "_plateau" if args.plateau else ("_all18c" if args.all_demos else "")
+    if args.lr_schedule == "cosine":
+        tag += "cos"
     if args.hidden is not None or args.train_seed is not None:
         base = dataclasses.replace(
             base,
@@ -280,6 +304,8 @@ def main(argv=None) -> int:
             saved = [
                 k for k in done_budgets if k < E and (out / f"checkpoint{tag}_e{k}.pt").exists()
             ]
+            if base.lr_schedule == "cosine":
+                saved = []  # a cosine run's rates depend on its length: each budget from 0
             prev = max(saved, default=0)
             if prev:
                 shutil.copy(out / f"checkpoint{tag}_e{prev}.pt", ckpt)

@@ -635,3 +635,55 @@ def test_plateau_stop_at_the_cap_refuses_a_larger_cap(tmp_path) -> None:
     assert capped.lr_scales == [1.0] * 4 + [0.1, 0.1]
     with pytest.raises(ConfigError, match="epochs=8"):
         train(xs, ys, _schedule(epochs=8, **kw), **run)
+
+
+def test_cosine_schedule_runs_the_rates_of_half_a_cosine() -> None:
+    xs, ys = _sine_data()
+    toy = {"lr": 1e-2, "batch_size": 2, "window": 10, "seed": 5, "lr_schedule": "cosine"}
+    res = train(xs, ys, _schedule(epochs=4, **toy), progress=False)
+    # by hand: (1 + cos(pi e / 4)) / 2 for e = 0..3
+    assert res.lr_scales == pytest.approx([1.0, 0.8535533905932737, 0.5, 0.14644660940672627])
+    assert len(res.losses) == 4
+    # the same first epoch as a constant rate, then other weights
+    const = train(xs, ys, _schedule(epochs=4, **{**toy, "lr_schedule": "constant"}), progress=False)
+    assert const.losses[0] == res.losses[0] and const.losses[1:] != res.losses[1:]
+    with pytest.raises(ConfigError, match="plateau_stop"):
+        _schedule(epochs=4, **{**toy, "plateau_stop": True})
+    with pytest.raises(ConfigError, match="lr_schedule"):
+        _schedule(epochs=4, **{**toy, "lr_schedule": "linear"})
+
+
+def test_cosine_schedule_resumes_bit_for_bit_and_refuses_another_length(
+    tmp_path, monkeypatch
+) -> None:
+    import vfilc.learning.train as train_mod
+
+    xs, ys = _sine_data()
+    toy = {"lr": 1e-2, "batch_size": 2, "window": 10, "seed": 5, "lr_schedule": "cosine"}
+    schedule = _schedule(epochs=6, **toy)
+    straight = train(xs, ys, schedule, progress=False)
+    ckpt = tmp_path / "ckpt.pt"
+    real = train_mod._epoch_batches
+
+    def dies_at_epoch_3(lengths, window, batch_size, seed, epoch, *rest):
+        if epoch == 3:
+            raise KeyboardInterrupt
+        return real(lengths, window, batch_size, seed, epoch, *rest)
+
+    run = {"checkpoint_path": ckpt, "progress": False}
+    monkeypatch.setattr(train_mod, "_epoch_batches", dies_at_epoch_3)
+    with pytest.raises(KeyboardInterrupt):
+        train(xs, ys, schedule, checkpoint_every=1, **run)
+    monkeypatch.setattr(train_mod, "_epoch_batches", real)
+    assert torch.load(ckpt, weights_only=True)["epoch"] == 3
+    resumed = train(xs, ys, schedule, checkpoint_every=1, **run)
+    assert resumed.losses == straight.losses and resumed.lr_scales == straight.lr_scales
+    _assert_same(resumed.net, straight.net)
+    # 8 epochs would have run the first three at other rates: refused, not spliced
+    shorter = tmp_path / "short.pt"
+    train(xs, ys, _schedule(epochs=3, **toy), checkpoint_path=shorter, progress=False)
+    with pytest.raises(ConfigError, match="lr_schedule='cosine'"):
+        train(xs, ys, _schedule(epochs=8, **toy), checkpoint_path=shorter, progress=False)
+    # a constant-rate checkpoint is another configuration
+    with pytest.raises(ConfigError, match="another configuration"):
+        train(xs, ys, _schedule(epochs=6, **{**toy, "lr_schedule": "constant"}), **run)

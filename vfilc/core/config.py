@@ -297,6 +297,9 @@ class Profile:
     #: paper's
     #: own schedule runs its epochs to the end
     plateau_stop: bool = True
+    #: how the rate runs over the epochs: "constant" (lowered by the plateau stop where it is
+    #: on) or "cosine" (vfilc.learning.train.TrainingSchedule.lr_schedule)
+    lr_schedule: str = "constant"
     #: label-noise stds (Hz) the non-VFIL model is trained with, one model each; the baseline
     #: is the one with the least error at the demonstrated frequencies (vfilc.runs.baseline)
     baseline_label_noise: tuple[float, ...] = (0.0, 0.1, 0.5)

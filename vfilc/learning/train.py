@@ -35,11 +35,16 @@ from vfilc.learning.model import (
 )
 
 __all__ = [
+    "LR_SCHEDULES",
     "PlateauStop",
     "TrainingSchedule",
     "TrainResult",
     "train",
 ]
+
+
+#: How the learning rate runs over the epochs (:attr:`TrainingSchedule.lr_schedule`).
+LR_SCHEDULES: tuple[str, ...] = ("constant", "cosine")
 
 
 @dataclass(frozen=True)
@@ -152,6 +157,10 @@ class TrainingSchedule:
     min_improvement: float = 0.1  #: a block less than this much lower than the last: level
     final_epochs: int = 3  #: epochs at the lower rate once the loss has levelled off
     final_lr_factor: float = 0.1  #: the lower rate as a fraction of ``lr``
+    #: "constant": ``lr`` every epoch (then lowered by the plateau rule where it is on);
+    #: "cosine": epoch ``e`` of ``E`` runs at ``lr * (1 + cos(pi * e / E)) / 2``, from ``lr``
+    #: down towards 0 at the last epoch, and every epoch runs (no plateau rule)
+    lr_schedule: str = "constant"
 
     def __post_init__(self) -> None:
         for name in ("epochs", "num_layers", "hidden"):
@@ -177,9 +186,28 @@ class TrainingSchedule:
                 raise ConfigError(f"{name} must be {allowed}, got {value!r}")
         if self.device not in ("cpu", "cuda"):
             raise ConfigError(f"device must be 'cpu' or 'cuda', got {self.device!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ConfigError(
+                f"lr_schedule must be one of {list(LR_SCHEDULES)}, got {self.lr_schedule!r}"
+            )
+        if self.lr_schedule == "cosine" and self.plateau_stop:
+            raise ConfigError(
+                "lr_schedule='cosine' runs every epoch to its planned rate; it needs "
+                "plateau_stop=False"
+            )
         stop = self.stop  # checks patience, min_improvement, final_epochs, final_lr_factor
         if stop is not None and stop.final_epochs >= self.epochs:
             raise ConfigError(f"epochs={self.epochs} must exceed final_epochs={self.final_epochs}")
+
+    def lr_scale(self, losses: Sequence[float]) -> float | None:
+        """The learning-rate factor of the epoch after ``losses`` (None: training has ended)."""
+        e = len(losses)
+        if e >= self.epochs:
+            return None
+        if self.lr_schedule == "cosine":
+            return 0.5 * (1.0 + math.cos(math.pi * e / self.epochs))
+        stop = self.stop
+        return 1.0 if stop is None else stop.lr_scale(losses, self.epochs)
 
     @property
     def stop(self) -> PlateauStop | None:
@@ -320,7 +348,8 @@ def train(
 
     ``epochs`` is the most epochs run; with ``plateau_stop`` (the schedule's ``stop``, a
     :class:`PlateauStop`) training turns to a lower learning rate once the loss has levelled
-    off and ends a few epochs later.
+    off and ends a few epochs later.  With ``lr_schedule="cosine"`` every epoch runs, at a
+    rate that falls from ``lr`` along half a cosine (:meth:`TrainingSchedule.lr_scale`).
 
     Reproducibility: weights are initialised under ``torch.manual_seed(seed)`` (the caller's
     global torch RNG is left untouched) and the windows and order of epoch ``e`` come from
@@ -386,7 +415,7 @@ def train(
         raise ConfigError(f"device {str(device)!r}: torch sees no GPU")
 
     def lr_scale(history: list[float]) -> float | None:
-        return 1.0 if stop is None else stop.lr_scale(history, epochs)
+        return schedule.lr_scale(history)
 
     in_norm = Normalizer().fit(np.concatenate(xs_raw), floor=std_floors(INPUT_NAMES))
     out_norm = Normalizer().fit(np.concatenate(ys_raw), floor=std_floors(OUTPUT_NAMES))
@@ -411,6 +440,8 @@ def train(
         "seed": seed,
         "data": _fingerprint(xs_raw, ys_raw),
     }
+    if schedule.lr_schedule != "constant":  # the key of a constant rate stays as it was
+        key["lr_schedule"] = schedule.lr_schedule
 
     start = 0
     losses: list[float] = []
@@ -443,7 +474,8 @@ def train(
         planned = [lr_scale(losses[:e]) for e in range(start)]
         if planned != scales:
             raise ConfigError(
-                f"epochs={epochs} and stop={stop} plan other learning rates (or an earlier end) "
+                f"epochs={epochs}, lr_schedule={schedule.lr_schedule!r} and stop={stop} plan "
+                f"other learning rates (or an earlier end) "
                 f"for the {start} epochs already in checkpoint {str(checkpoint_path)!r}"
             )
 

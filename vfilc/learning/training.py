@@ -158,6 +158,7 @@ def schedule_for(profile: str | Profile, label_noise: float | None = None) -> Tr
         batch_size=prof.batch_size,
         device=resolve_device(prof.device, f"the {prof.name} profile's device"),
         plateau_stop=prof.plateau_stop,
+        lr_schedule=prof.lr_schedule,
     )
 
 
