@@ -197,6 +197,9 @@ def main(argv=None) -> int:
         "--budgets of tag --eval-tag",
     )
     p.add_argument("--eval-tag", default="_given")
+    p.add_argument(
+        "--batch-size", type=int, default=None, help="windows per update (default: the profile's)"
+    )
     p.add_argument("--skip-eval", action="store_true")
     p.add_argument("--summary", action="store_true", help="print the table of OUT's CSVs")
     p.add_argument(
@@ -258,6 +261,9 @@ def main(argv=None) -> int:
     tag = "_plateau" if args.plateau else ("_all18c" if args.all_demos else "")
     if args.lr_schedule == "cosine":
         tag += "cos"
+    if args.batch_size is not None:
+        base = dataclasses.replace(base, batch_size=args.batch_size)
+        tag += f"b{args.batch_size}"
     if args.hidden is not None or args.train_seed is not None:
         base = dataclasses.replace(
             base,

@@ -180,8 +180,8 @@ def test_paper_profile_carries_the_papers_schedule(monkeypatch):
     assert learning.schedule_for("paper").device == "cuda"
     assert learning.schedule_for("full").device == "cpu"  # full and ci stay on the CPU
     full = learning.schedule_for("full")
-    assert (full.lr, full.batch_size, full.window) == (1e-3, 5, 300)
-    # full runs its 30 epochs at a constant rate (the model issue's study), ci stops at a plateau
+    assert (full.lr, full.batch_size, full.window) == (1e-3, 2, 300)
+    # full runs its 12 epochs at a constant rate (the model issue's study), ci stops at a plateau
     assert full.stop is None and learning.schedule_for("paper").stop is None
     assert learning.schedule_for("ci").stop is not None
 
@@ -282,9 +282,12 @@ def test_train_all_estimates_then_says_what_it_reused(tmp_path, monkeypatch, cap
 def test_schedule_of_the_full_profile():
     sched = learning.schedule_for("full")
     assert (sched.epochs, sched.window, sched.num_layers) == (PROFILES["full"].epochs, 300, 2)
-    assert (sched.batch_size, sched.lr, sched.hidden) == (5, 1e-3, 200)
+    assert (sched.batch_size, sched.lr, sched.hidden) == (2, 1e-3, 200)
     # every epoch at the full rate, to the end: the budget the study chose, not a plateau's
-    assert sched.epochs == 30 and not sched.plateau_stop and sched.stop is None
+    assert sched.epochs == 12 and not sched.plateau_stop and sched.stop is None
+    assert sched.lr_schedule == "constant"
+    # the ci profile checks the pipeline on its own, older schedule
+    assert learning.schedule_for("ci").batch_size == 5
     stop = learning.schedule_for("ci").stop
     assert (stop.patience, stop.min_improvement, stop.final_epochs) == (3, 0.1, 3)
     assert stop.final_lr_factor == 0.1

@@ -290,7 +290,8 @@ class Profile:
     demo_s: float  #: length of one demonstration in seconds
     num_layers: int  #: stacked LSTM layers of the trained models
     lr: float = 1e-3  #: Adam's learning rate (paper: 1e-4; see the deviations page)
-    batch_size: int = 5  #: training windows per batch (paper: 20; see the deviations page)
+    #: training windows per batch (paper: 20; ``full``: 2; see the deviations page)
+    batch_size: int = 5
     #: where the models train: "cpu", or "auto" for CUDA when a GPU is present, else the CPU
     device: str = "cpu"
     #: stop where the loss levels off (vfilc.learning.train.PlateauStop), within ``epochs``; the
@@ -308,19 +309,22 @@ class Profile:
 
 
 PROFILES: dict[str, Profile] = {
-    # 30 epochs at a constant rate: the budget issue 21's study chose (README, "How the wiping
-    # model depends on its training"). At 15, with the plateau stop or without it, the wiping
-    # model's plain-VFIL curve fell past 1.4-1.8 Hz for one training seed of two; at 30 it
-    # rose to the first speed-limit failure for both seeds, on both surfaces.
+    # 12 epochs of batches of 2 windows at a constant rate: 4320 updates, as many as the 30
+    # epochs of batches of 5 that issue 21's first study chose, at half the training time
+    # (README, "How the wiping model depends on its training"). Both training seeds' plain-VFIL
+    # curves rose to their first speed-limit failure on both surfaces from 12 epochs on (and
+    # stayed so at 18); at 6 and 9 they did not, nor with the same updates in batches of 1,
+    # nor at 15 or 30 epochs of a cosine rate.
     "full": Profile(
         "full",
         n_trials=5,
         n_iterations=10,
-        epochs=30,
+        epochs=12,
         window_s=12.0,
         max_retries=5,
         demo_s=40.0,
         num_layers=2,
+        batch_size=2,
         plateau_stop=False,
     ),
     "ci": Profile(
