@@ -8,7 +8,8 @@ times each part of an update -- forward, loss, backward, Adam's step -- and prin
 * the cost per window with two threads, and whether two threads give the *same weights*
   as one (the condition for letting the last model of a stage use both cores);
 * the cost per window of torch's own LSTM (oneDNN switched off: aten's cell loop on MKL);
-* the cost per window at other sizes (hidden units, window length), for the model issue.
+* the cost per window at other sizes (hidden units, window length, batches of 2 and 1), and
+  what an update costs in batches of 2 and of 1 against batches of 5, for the model issue.
 
 Each setting runs in a fresh process, since the pins are set when ``vfilc`` is imported.
 Ratios are within one run; the machine is noisy (about 20 %).
@@ -89,10 +90,19 @@ def main(argv: list[str] | None = None) -> None:
     rows.append(("torch's own LSTM (oneDNN off)", run(batches=args.batches, mkldnn=False)))
     rows.append(("hidden 128", run(batches=args.batches, hidden=128)))
     rows.append(("window 150 (per window of 300)", run(batches=args.batches, window=150)))
+    # the same windows in smaller batches: the full profile trains in batches of 2 (issue 21)
+    b2 = run(batches=args.batches * 5 // 2, batch=2)
+    b1 = run(batches=args.batches * 5, batch=1)
+    rows.append(("batches of 2", b2))
+    rows.append(("batches of 1", b1))
     print(f"{'setting':<34} {'ms/window':>10} {'vs default':>11}")
     for label, r in rows:
         w = per_window(r) * (2 if "window 150" in label else 1)
         print(f"{label:<34} {w * 1e3:>10.1f} {w / per_window(base):>10.2f}x")
+    # cost of the same number of updates: a batch of B windows per update
+    for label, r, b in (("2", b2, 2), ("1", b1, 1)):
+        ratio = b * per_window(r) / (5 * per_window(base))
+        print(f"updates in batches of {label} cost {ratio:.2f}x those in batches of 5")
     same = "the same" if two["weights"] == base["weights"] else "DIFFERENT"
     print(f"weights after {args.batches + 1} updates with 2 threads: {same} as with 1 "
           f"({two['weights']} / {base['weights']})")  # fmt: skip
