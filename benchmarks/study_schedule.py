@@ -177,6 +177,13 @@ def main(argv=None) -> int:
         help="train on every demonstration (nothing held out), constant lr as the main run: "
         "the issue's data at the study's budgets; files get the suffix _all18c",
     )
+    p.add_argument(
+        "--package-order",
+        action="store_true",
+        help="with --all-demos: the demonstrations in the order the package trains on them "
+        "(load_demos), not held-out last; the windows then are the package's model's "
+        "(files get 'p' after the tag)",
+    )
     p.add_argument("--out", type=Path, default=DATA_DIR / "study")
     p.add_argument("--hidden", type=int, default=None, help="LSTM units (default: the profile's)")
     p.add_argument(
@@ -252,6 +259,9 @@ def main(argv=None) -> int:
     if args.all_demos:
         train_demos = train_demos + held_demos
         ids["train"] += ids["held"]
+        if args.package_order:
+            train_demos = [(t, f) for t, f, _ in demos]
+            ids["train"] = [i for _, _, i in demos]
     print(f"{len(demos)} demos: train {ids['train']}\nheld out {ids['held']}", flush=True)
     ins, outs = build_dataset(train_demos, TASK, "vfilc")
     h_ins, h_outs = build_dataset(held_demos, TASK, "vfilc")
@@ -259,6 +269,10 @@ def main(argv=None) -> int:
         schedule_for("full"), plateau_stop=args.plateau, lr_schedule=args.lr_schedule
     )
     tag = "_plateau" if args.plateau else ("_all18c" if args.all_demos else "")
+    if args.package_order:
+        if not args.all_demos:
+            p.error("--package-order needs --all-demos")
+        tag += "p"
     if args.lr_schedule == "cosine":
         tag += "cos"
     if args.batch_size is not None:
