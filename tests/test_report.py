@@ -240,3 +240,21 @@ def test_an_upper_bound_of_the_paper_departs_only_when_ours_lies_above_it():
     assert "0.6 Hz, mean abs" not in text
     assert "1.0 Hz, mean abs frequency error (upper bound): paper 0.05 Hz, ours 0.07 Hz" in text
     assert "1.4 Hz, error: paper 0.05 Hz, ours 0.008 Hz" in text  # not a bound: both ways
+
+
+def test_pairing_over_one_trial_is_singular_and_small_errors_keep_a_digit():
+    """Issue 19's template leaks: "paired over the 1 trials", "slope 0.27 ± 0.00"."""
+    from vfilc.book.report import _plus_minus, findings
+
+    t = _table(0.7, gains=("basic",))
+    drop = (t.gain_set == "basic") & (t.trial > 0) & (t.iteration > 1)
+    t.loc[drop, "success"] = False
+    t.loc[drop, "failure"] = "speed_limit"
+    text = findings("wiping", t)
+    assert "paired over the 1 trial that reached both" in text
+    assert "1 trials" not in text
+    assert _plus_minus(0.27, 0.004) == "0.270 ± 0.004"
+    assert _plus_minus(0.2712, 0.0004) == "0.2712 ± 0.0004"
+    assert _plus_minus(0.27, 0.00001) == "0.2700 ± 0.0000"  # at most four decimals
+    assert _plus_minus(0.7, 0.05) == "0.70 ± 0.05"
+    assert _plus_minus(0.7, float("nan")) == "0.70 ± nan"

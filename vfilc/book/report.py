@@ -174,6 +174,15 @@ def convergence_table(table: pd.DataFrame, task: str) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _plus_minus(value: float, se: float) -> str:
+    """``value ± se`` with as many decimals (2 to 4) as the standard error needs to show a
+    non-zero digit, so that a small error does not print as "± 0.00"."""
+    decimals = 2
+    while decimals < 4 and math.isfinite(se) and 0 < se < 0.5 * 10.0**-decimals:
+        decimals += 1
+    return f"{value:.{decimals}f} ± {se:.{decimals}f}"
+
+
 def _hz(x: float) -> str:
     return f"{x:.3f} Hz" if math.isfinite(x) else "n/a"
 
@@ -215,7 +224,7 @@ def _error_line(r: pd.Series) -> str:
             f"{n} trials, VFILC's iteration {last} by {_hz(r['|e| last iteration, all'])} over "
             f"{nN}"
             + (f" ({_change(all_red)})" if math.isfinite(all_red) else "")
-            + f"; paired over the {both} trials that reached both, "
+            + f"; paired over the {both} trial{'' if both == 1 else 's'} that reached both, "
             f"{_hz(r['|e| iteration 1'])} to {_hz(r['|e| last iteration'])}"
             + (f", {paired}" if paired else "")
         )
@@ -290,8 +299,9 @@ def findings(task: str, table: pd.DataFrame) -> str:
             continue
         flips = r["sign flips"]
         lines.append(
-            f"* {r.f_cmd:g} Hz, {r.condition}, {r.gain_set}: slope {r.slope:.2f} ± "
-            f"{r.slope_se:.2f}, spectral radius {r.rho:.2f} (predicted: {r.predicted}); "
+            f"* {r.f_cmd:g} Hz, {r.condition}, {r.gain_set}: slope "
+            f"{_plus_minus(r.slope, r.slope_se)}, spectral radius {r.rho:.2f} "
+            f"(predicted: {r.predicted}); "
             f"observed: {r.observed.replace('_', ' ')}"
             + (
                 f", the error changed sign in {100 * flips:.0f} % of successive iterations"
