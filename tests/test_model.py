@@ -347,26 +347,33 @@ def test_resume_equals_uninterrupted(tmp_path) -> None:
     assert len(fresh.losses) == 1
 
 
-def test_resume_after_real_interruption(tmp_path, monkeypatch) -> None:
-    """A run killed mid-way resumes from its last periodic checkpoint and ends identically."""
+def _interrupt_at_epoch(monkeypatch, epoch: int):
+    """Make training raise KeyboardInterrupt when it draws epoch ``epoch``'s windows, as a
+    killed run would; returns the real window drawer, to put back with monkeypatch."""
     import vfilc.learning.train as train_mod
 
+    real = train_mod._epoch_batches
+
+    def dies(lengths, window, batch_size, seed, e, *rest):
+        if e == epoch:
+            raise KeyboardInterrupt
+        return real(lengths, window, batch_size, seed, e, *rest)
+
+    monkeypatch.setattr(train_mod, "_epoch_batches", dies)
+    return real
+
+
+def test_resume_after_real_interruption(tmp_path, monkeypatch) -> None:
+    """A run killed mid-way resumes from its last periodic checkpoint and ends identically."""
     xs, ys = _sine_data()
     schedule = _schedule(epochs=6, lr=1e-3, batch_size=3, window=10, seed=4)
     straight = train(xs, ys, schedule, progress=False)
     ckpt = tmp_path / "ckpt.pt"
-    real = train_mod._epoch_batches
-
-    def dies_in_epoch_3(lengths, window, batch_size, seed, epoch, *rest):
-        if epoch == 3:
-            raise KeyboardInterrupt
-        return real(lengths, window, batch_size, seed, epoch, *rest)
-
     run = {"checkpoint_path": ckpt, "checkpoint_every": 2, "progress": False}
-    monkeypatch.setattr(train_mod, "_epoch_batches", dies_in_epoch_3)
+    real = _interrupt_at_epoch(monkeypatch, 3)
     with pytest.raises(KeyboardInterrupt):
         train(xs, ys, schedule, **run)
-    monkeypatch.setattr(train_mod, "_epoch_batches", real)
+    monkeypatch.setattr("vfilc.learning.train._epoch_batches", real)
     assert torch.load(ckpt, weights_only=True)["epoch"] == 2  # epoch 3 was lost
     resumed = train(xs, ys, schedule, **run)
     assert resumed.losses == straight.losses
@@ -591,26 +598,17 @@ def test_plateau_stop_ends_training_where_the_rule_says() -> None:
 
 @pytest.mark.parametrize("dies", [-1, 1], ids=["before the turn", "after the turn"])
 def test_plateau_stop_resumes_to_the_same_epoch_and_weights(tmp_path, monkeypatch, dies) -> None:
-    import vfilc.learning.train as train_mod
-
     xs, ys = _sine_data()
     kw = _plateau(final_epochs=2)
     schedule = _schedule(epochs=60, **kw)
     straight = train(xs, ys, schedule, progress=False)
     turn = len(straight.losses) - 2
     ckpt = tmp_path / "ckpt.pt"
-    real = train_mod._epoch_batches
-
-    def dies_near_the_turn(lengths, window, batch_size, seed, epoch, *rest):
-        if epoch == turn + dies:
-            raise KeyboardInterrupt
-        return real(lengths, window, batch_size, seed, epoch, *rest)
-
     run = {"checkpoint_path": ckpt, "progress": False}
-    monkeypatch.setattr(train_mod, "_epoch_batches", dies_near_the_turn)
+    real = _interrupt_at_epoch(monkeypatch, turn + dies)
     with pytest.raises(KeyboardInterrupt):
         train(xs, ys, schedule, checkpoint_every=1, **run)
-    monkeypatch.setattr(train_mod, "_epoch_batches", real)
+    monkeypatch.setattr("vfilc.learning.train._epoch_batches", real)
     assert torch.load(ckpt, weights_only=True)["epoch"] == turn + dies
     resumed = train(xs, ys, schedule, checkpoint_every=1, **run)
     assert resumed.losses == straight.losses and resumed.lr_scales == straight.lr_scales
@@ -656,25 +654,16 @@ def test_cosine_schedule_runs_the_rates_of_half_a_cosine() -> None:
 def test_cosine_schedule_resumes_bit_for_bit_and_refuses_another_length(
     tmp_path, monkeypatch
 ) -> None:
-    import vfilc.learning.train as train_mod
-
     xs, ys = _sine_data()
     toy = {"lr": 1e-2, "batch_size": 2, "window": 10, "seed": 5, "lr_schedule": "cosine"}
     schedule = _schedule(epochs=6, **toy)
     straight = train(xs, ys, schedule, progress=False)
     ckpt = tmp_path / "ckpt.pt"
-    real = train_mod._epoch_batches
-
-    def dies_at_epoch_3(lengths, window, batch_size, seed, epoch, *rest):
-        if epoch == 3:
-            raise KeyboardInterrupt
-        return real(lengths, window, batch_size, seed, epoch, *rest)
-
     run = {"checkpoint_path": ckpt, "progress": False}
-    monkeypatch.setattr(train_mod, "_epoch_batches", dies_at_epoch_3)
+    real = _interrupt_at_epoch(monkeypatch, 3)
     with pytest.raises(KeyboardInterrupt):
         train(xs, ys, schedule, checkpoint_every=1, **run)
-    monkeypatch.setattr(train_mod, "_epoch_batches", real)
+    monkeypatch.setattr("vfilc.learning.train._epoch_batches", real)
     assert torch.load(ckpt, weights_only=True)["epoch"] == 3
     resumed = train(xs, ys, schedule, checkpoint_every=1, **run)
     assert resumed.losses == straight.losses and resumed.lr_scales == straight.lr_scales

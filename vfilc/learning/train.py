@@ -414,9 +414,6 @@ def train(
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ConfigError(f"device {str(device)!r}: torch sees no GPU")
 
-    def lr_scale(history: list[float]) -> float | None:
-        return schedule.lr_scale(history)
-
     in_norm = Normalizer().fit(np.concatenate(xs_raw), floor=std_floors(INPUT_NAMES))
     out_norm = Normalizer().fit(np.concatenate(ys_raw), floor=std_floors(OUTPUT_NAMES))
     xs = [torch.from_numpy(in_norm.transform(a[:-1])).float().to(device) for a in xs_raw]
@@ -471,7 +468,7 @@ def train(
                 f"epochs={epochs} is fewer than the {start} epochs already in checkpoint "
                 f"{str(checkpoint_path)!r}"
             )
-        planned = [lr_scale(losses[:e]) for e in range(start)]
+        planned = [schedule.lr_scale(losses[:e]) for e in range(start)]
         if planned != scales:
             raise ConfigError(
                 f"epochs={epochs}, lr_schedule={schedule.lr_schedule!r} and stop={stop} plan "
@@ -506,7 +503,7 @@ def train(
         disable=not progress,
     )
     for epoch in bar:
-        scale = lr_scale(losses)
+        scale = schedule.lr_scale(losses)
         if scale is None:  # stop has ended training (also a resumed run that had ended)
             break
         for group in optimizer.param_groups:
@@ -541,7 +538,7 @@ def train(
         bar.set_postfix(loss=f"{losses[-1]:.4g}")
         done = epoch + 1
         if checkpoint_path is not None and (
-            done % checkpoint_every == 0 or done == epochs or lr_scale(losses) is None
+            done % checkpoint_every == 0 or done == epochs or schedule.lr_scale(losses) is None
         ):
             save_checkpoint(done)
     bar.close()
