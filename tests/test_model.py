@@ -676,3 +676,29 @@ def test_cosine_schedule_resumes_bit_for_bit_and_refuses_another_length(
     # a constant-rate checkpoint is another configuration
     with pytest.raises(ConfigError, match="another configuration"):
         train(xs, ys, _schedule(epochs=6, **{**toy, "lr_schedule": "constant"}), **run)
+
+
+def test_on_epoch_sees_every_epoch_and_each_equals_a_shorter_training() -> None:
+    """The budget study's snapshots: after epoch e the weights are those of an e-epoch
+    training (a constant rate plans no epoch by the total), and keeping them changes
+    nothing in the run itself."""
+    xs, ys = _sine_data()
+    kw = {"lr": 1e-3, "batch_size": 3, "window": 10, "seed": 5}
+    seen: dict[int, dict] = {}
+
+    def keep(epoch, net, in_norm, out_norm) -> None:
+        assert net.training  # called mid-training, not on the returned net
+        seen[epoch] = _weights(net)
+
+    full = train(xs, ys, _schedule(epochs=4, **kw), progress=False, on_epoch=keep)
+    assert sorted(seen) == [1, 2, 3, 4]
+    _assert_same(full.net, train(xs, ys, _schedule(epochs=4, **kw), progress=False).net)
+    two = train(xs, ys, _schedule(epochs=2, **kw), progress=False)
+    assert all(torch.equal(seen[2][k], v) for k, v in _weights(two.net).items())
+    assert not torch.equal(seen[2]["fc.weight"], seen[4]["fc.weight"])
+
+
+def test_on_epoch_must_be_callable() -> None:
+    xs, ys = _sine_data()
+    with pytest.raises(ConfigError, match="on_epoch must be callable"):
+        train(xs, ys, _schedule(), progress=False, on_epoch=3)

@@ -47,7 +47,8 @@ def test_a_scene_constant_reruns_every_stage_that_touches_the_scene(copy: Path) 
     wiping = copy / "sim" / "tasks" / "wiping.py"
     wiping.write_text(wiping.read_text() + "\n# a retuned constant\n")
     after = _keys(copy)
-    assert [s for s in STAGES if after[s] != before[s]] == ["demos", "per_cycle", "trials"]
+    changed = [s for s in STAGES if after[s] != before[s]]
+    assert changed == ["budget", "demos", "per_cycle", "trials"]
 
 
 def test_a_config_constant_reruns_every_stage(copy: Path) -> None:
@@ -70,7 +71,8 @@ def test_the_model_step_reruns_training_and_trials_but_not_demonstrations(copy: 
     step = copy / "learning" / "step.py"
     step.write_text(step.read_text() + "\n# another order of the sums\n")
     after = _keys(copy)
-    assert [s for s in STAGES if after[s] != before[s]] == ["models", "per_cycle", "trials"]
+    changed = [s for s in STAGES if after[s] != before[s]]
+    assert changed == ["budget", "models", "per_cycle", "trials"]
 
 
 def test_the_per_cycle_runner_reruns_only_the_per_cycle_trials(copy: Path) -> None:
@@ -79,6 +81,14 @@ def test_the_per_cycle_runner_reruns_only_the_per_cycle_trials(copy: Path) -> No
     beyond.write_text(beyond.read_text() + "\n# changed\n")
     after = _keys(copy)
     assert [s for s in STAGES if after[s] != before[s]] == ["per_cycle"]
+
+
+def test_the_budget_runner_reruns_only_the_budget_trials(copy: Path) -> None:
+    before = _keys(copy)
+    budget = copy / "runs" / "budget.py"
+    budget.write_text(budget.read_text() + "\n# changed\n")
+    after = _keys(copy)
+    assert [s for s in STAGES if after[s] != before[s]] == ["budget"]
 
 
 def test_a_book_module_reruns_nothing(copy: Path) -> None:

@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
+from matplotlib.ticker import NullFormatter
 
 __all__ = [
     "COLORS",
@@ -34,6 +35,9 @@ __all__ = [
     "plot_cycle_errors",
     "POINT_STYLE",
     "plot_operating_points",
+    "budget_colors",
+    "plot_budget_losses",
+    "plot_budget_curves",
 ]
 
 #: one colour per group (gain set or method), stable across chapters
@@ -421,4 +425,73 @@ def plot_scaling(ax: Axes, table: pd.DataFrame) -> Axes:
     ax.set_xlim(0, n_max * 1.08)
     ax.set_ylim(0, None)
     ax.legend(fontsize=8)
+    return ax
+
+
+# --- the learning chapter's training budget -----------------------------------------
+
+
+def budget_colors(epochs: Sequence[int]) -> dict[int, tuple]:
+    """One colour per budget, light to dark as the epochs grow (the last, the model the
+    chapters run, darkest)."""
+    e = sorted({int(v) for v in epochs})
+    cmap = plt.get_cmap("viridis")
+    return {v: cmap(0.85 - 0.85 * k / max(len(e) - 1, 1)) for k, v in enumerate(e)}
+
+
+def plot_budget_losses(
+    ax: Axes,
+    epoch_losses: Mapping[str, pd.DataFrame],
+    budget_losses: Mapping[str, pd.DataFrame],
+    *,
+    title: str | None = None,
+) -> Axes:
+    """Loss against epochs, per method: the training loss of every epoch (a line, from a
+    model's ``losses.parquet``) and, at each budget, the held-out (filled) and the training
+    demonstrations' (hollow) next-step loss (:func:`vfilc.runs.budget.budget_losses`)."""
+    for method, losses in epoch_losses.items():
+        c = COLORS[method]
+        name = "VFIL" if method == "vfilc" else "non-VFIL"
+        ax.semilogy(losses["epoch"], losses["loss"], color=c, lw=1, label=f"{name}, training")
+        b = budget_losses[method]
+        ax.semilogy(b["epochs"], b["held_out"], "o-", color=c, ms=5, label=f"{name}, held out")
+        ax.semilogy(b["epochs"], b["training"], "o--", color=c, ms=5, mfc="none", lw=0.8,
+                    label=f"{name}, trained demos")  # fmt: skip
+    ax.yaxis.set_minor_formatter(NullFormatter())  # decades only: the panels stay legible
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("loss (standardised MSE)")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def plot_budget_curves(
+    ax: Axes,
+    points: pd.DataFrame,
+    *,
+    band: tuple[float, float] | None = None,
+    title: str | None = None,
+) -> Axes:
+    """Plain VFIL's real frequency against the command, one line per budget
+    (:func:`vfilc.book.budget.budget_points` of one task and condition); a failed attempt is
+    a cross at 0 Hz, in its budget's colour."""
+    lo, hi = float(points["f_cmd"].min()), float(points["f_cmd"].max())
+    ax.plot([lo, hi], [lo, hi], color="0.6", ls=":", lw=1, label="$f^{res} = f^{cmd}$")
+    if band is not None:
+        ax.axvspan(*band, color="0.85", lw=0, zorder=0, label="demonstrated")
+    colors = budget_colors(points["epochs"])
+    for k, (epochs, d) in enumerate(points.groupby("epochs")):
+        d = d.sort_values("f_cmd")
+        c = colors[int(epochs)]
+        ok = d[d["failure"] == ""]
+        ax.plot(ok["f_cmd"], ok["f_res"], "o-", color=c, ms=4, lw=1.2, label=f"{epochs} epochs")
+        bad = d[d["failure"] != ""]
+        shift = (k - (len(colors) - 1) / 2) * 0.008 * (hi - lo)
+        ax.plot(bad["f_cmd"] + shift, np.zeros(len(bad)), "x", color=c, ms=6, mew=1.5)
+    top = max(hi, float(points["f_res"].max(skipna=True)) if points["f_res"].notna().any() else hi)
+    ax.set_ylim(-0.05 * top, 1.05 * top)  # the crosses at 0 whole, below the curves
+    ax.set_xlabel("command $f^{cmd}$ (Hz)")
+    ax.set_ylabel("real frequency $f^{res}$ (Hz)")
+    if title:
+        ax.set_title(title)
     return ax

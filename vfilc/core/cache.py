@@ -184,6 +184,7 @@ STAGE_SOURCES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "models": (("core", "learning"), ()),
     "trials": (("core", "ilc", "sim", "learning"), ("runs/experiment.py",)),
     "per_cycle": (("core", "ilc", "sim", "learning"), ("runs/experiment.py", "runs/beyond.py")),
+    "budget": (("core", "ilc", "sim", "learning"), ("runs/experiment.py", "runs/budget.py")),
 }
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]
 

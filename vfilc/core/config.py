@@ -396,6 +396,17 @@ EXTRAPOLATION_GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
 #: the paper's profile sweeps the full profile's grid
 EXTRAPOLATION_GRIDS["paper"] = EXTRAPOLATION_GRIDS["full"]
 
+# --- the training-budget study of the learning chapter (issue 21) ---
+#: Budgets the study evaluates, as fractions of a profile's epochs: the model of every
+#: training is kept after these epochs (``ceil(fraction * epochs)``; a training that its
+#: plateau rule ends earlier keeps the ones it reached and its last).
+BUDGET_FRACTIONS: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
+#: Operator seeds of the held-out demonstrations start here, past every planned one (the
+#: plan's demonstration k has seed k), so that no held-out operator is a trained one.
+HELD_OUT_SEED0 = 1000
+#: Held-out demonstrations per demonstrated setting (condition and frequency).
+HELD_OUT_PER_SETTING = 1
+
 
 def resolve_device(value: object, name: str = "device") -> str:
     """``"cpu"``, ``"cuda"``, or ``"auto"`` resolved to ``"cuda"`` if torch sees a GPU."""

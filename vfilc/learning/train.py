@@ -9,7 +9,7 @@ import hashlib
 import math
 import numbers
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -321,6 +321,7 @@ def train(
     checkpoint_every: int = 10,
     progress: bool = True,
     resume: bool = True,
+    on_epoch: Callable[[int, VFILCNet, Normalizer, Normalizer], None] | None = None,
 ) -> TrainResult:
     """Train the paper's model on demonstration episodes as ``schedule`` says (Adam, MSE).
 
@@ -364,6 +365,11 @@ def train(
     checkpoint of another configuration raises :class:`ConfigError`, and so does one whose
     epochs ran at other rates than ``epochs`` and ``stop`` now plan (e.g. past where ``stop``
     ends); pass ``resume=False`` to overwrite it.
+
+    ``on_epoch(epoch, net, in_norm, out_norm)``, if given, is called after every epoch run
+    (``epoch`` counts from 1), before its checkpoint is written: the caller may copy the
+    weights (:func:`vfilc.learning.training.train_task_model` keeps snapshots of the budgets
+    its study evaluates); it must not change ``net``.
 
     ``device`` is where the network and the batches live while training (``"cpu"``,
     ``"cuda"``); the returned network is on the CPU either way, ready to save or to step.
@@ -410,6 +416,8 @@ def train(
         raise ConfigError(f"progress must be True or False, got {progress!r}")
     if not isinstance(resume, bool):
         raise ConfigError(f"resume must be True or False, got {resume!r}")
+    if on_epoch is not None and not callable(on_epoch):
+        raise ConfigError(f"on_epoch must be callable or None, got {on_epoch!r}")
     device = torch.device(schedule.device)
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ConfigError(f"device {str(device)!r}: torch sees no GPU")
@@ -537,6 +545,8 @@ def train(
         scales.append(scale)
         bar.set_postfix(loss=f"{losses[-1]:.4g}")
         done = epoch + 1
+        if on_epoch is not None:
+            on_epoch(done, net, in_norm, out_norm)
         if checkpoint_path is not None and (
             done % checkpoint_every == 0 or done == epochs or schedule.lr_scale(losses) is None
         ):

@@ -22,8 +22,10 @@ interrupted training resume where it stopped.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
+import math
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -35,6 +37,7 @@ import torch
 from vfilc.core import determinism
 from vfilc.core.cache import Store, describe_reuse, stage_code_key
 from vfilc.core.config import (
+    BUDGET_FRACTIONS,
     DATA_DIR,
     MODEL_HZ,
     WARMUP_STEPS,
@@ -59,6 +62,10 @@ __all__ = [
     "schedule_for",
     "fit",
     "load_demos",
+    "SNAPSHOTS",
+    "snapshot_epochs",
+    "model_snapshots",
+    "teacher_forced_loss",
     "train_task_model",
     "is_trained",
     "load_task_model",
@@ -169,6 +176,7 @@ def fit(
     *,
     checkpoint_path: Path | None = None,
     progress: bool = True,
+    on_epoch=None,
 ) -> TrainResult:
     """Train one model on ``(ins, outs)`` with ``schedule`` (:func:`vfilc.learning.train.train`)
     as the stages do: windows longer than the shortest sequence are shortened to it; on the
@@ -184,9 +192,74 @@ def fit(
     if schedule.device == "cpu":
         torch.set_num_threads(1)
     try:
-        return train(ins, outs, schedule, checkpoint_path=checkpoint_path, progress=progress)
+        return train(ins, outs, schedule, checkpoint_path=checkpoint_path, progress=progress,
+                     on_epoch=on_epoch)  # fmt: skip
     finally:
         torch.set_num_threads(threads)
+
+
+#: Folder of a model's store that holds its snapshots, ``e<epoch>.pt``.
+SNAPSHOTS = "snapshots"
+
+
+def snapshot_epochs(schedule: TrainingSchedule) -> tuple[int, ...]:
+    """The epochs after which a training keeps its model for the budget study:
+    ``ceil(fraction * epochs)`` for every fraction of ``config.BUDGET_FRACTIONS``."""
+    if not isinstance(schedule, TrainingSchedule):
+        raise ConfigError(f"schedule must be a TrainingSchedule, got {type(schedule).__name__}")
+    return tuple(sorted({max(1, math.ceil(f * schedule.epochs)) for f in BUDGET_FRACTIONS}))
+
+
+def model_snapshots(weights: str | Path) -> dict[int, Path]:
+    """``epoch -> model file`` of the snapshots a training kept beside its ``model.pt``
+    (:func:`snapshot_epochs`), the model itself under its own epochs: the budgets of the
+    learning chapter's study.  A model without its snapshots (written by another tool)
+    raises :class:`FileNotFoundError` naming the folder."""
+    from vfilc.learning.model import load_model
+
+    weights = Path(weights)
+    epochs_run = int(load_model(weights)[3]["epochs_run"])
+    folder = weights.parent / SNAPSHOTS
+    if not folder.is_dir():
+        raise FileNotFoundError(
+            f"{folder} is missing: {weights} was not trained by train_task_model; delete its "
+            f"folder and rerun the learning stage to keep the snapshots"
+        )
+    found = {int(p.stem[1:]): p for p in folder.glob("e*.pt") if p.stem[1:].isdigit()}
+    return dict(sorted({**{e: p for e, p in found.items() if e <= epochs_run},
+                        epochs_run: weights}.items()))  # fmt: skip
+
+
+@torch.no_grad()
+def teacher_forced_loss(weights: str | Path, ins: Sequence[np.ndarray],
+                        outs: Sequence[np.ndarray]) -> float:  # fmt: skip
+    """The training's loss measure without its noise, on any sequences: the MSE of the
+    standardised outputs predicted one step ahead (inputs[t] -> outputs[t+1]), every sequence
+    whole from a zero state (training cuts windows), with the model's own normalisers.  On
+    demonstrations the model never saw, its held-out loss."""
+    from vfilc.learning.model import load_model
+
+    if len(ins) == 0 or len(ins) != len(outs):
+        raise ConfigError(f"ins and outs must hold the same number (>= 1) of sequences, "
+                          f"got {len(ins)} and {len(outs)}")  # fmt: skip
+    net, in_norm, out_norm, _ = load_model(weights)
+    total, count = 0.0, 0
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as training runs: the same sums on every machine
+    try:
+        by_length: dict[int, list[int]] = {}
+        for k, a in enumerate(ins):
+            by_length.setdefault(len(a), []).append(k)
+        for _, ks in sorted(by_length.items()):  # sequences of one length run as one batch
+            x = torch.from_numpy(np.stack([in_norm.transform(ins[k][:-1]) for k in ks])).float()
+            y = np.stack([out_norm.transform(outs[k][1:]) for k in ks])
+            pred, _ = net(x)
+            err = (pred.double().numpy() - y) ** 2
+            total += float(err.sum())
+            count += err.size
+    finally:
+        torch.set_num_threads(threads)
+    return total / count
 
 
 def load_demos(task: str, demos_dir: Path | None = None) -> list[tuple[pd.DataFrame, float, str]]:
@@ -275,8 +348,31 @@ def _train_or_reuse(
     if weights.exists():
         return weights, True
     ins, outs = build_dataset([(d, f) for d, f, _ in demos], spec.name, method)
+    window = schedule.window
+    meta = {
+        "task": spec.name,
+        "method": method,
+        "f0": spec.f0,
+        "window": None if window is None else min(window, min(len(a) for a in ins) - 1),
+        "n_sequences": len(ins),
+        **{f"schedule_{k}": v for k, v in asdict(schedule).items()},
+    }
+    keep = set(snapshot_epochs(schedule))
+
+    def snapshot(epoch: int, net, in_norm, out_norm) -> None:
+        if epoch in keep:
+            kept = copy.deepcopy(net).to("cpu").eval()  # net itself trains on, untouched
+            save_model(store.path / SNAPSHOTS / f"e{epoch}.pt", kept, in_norm, out_norm,
+                       {**meta, "epochs_run": epoch})  # fmt: skip
+
+    (store.path / SNAPSHOTS).mkdir(exist_ok=True)
     result = fit(
-        ins, outs, schedule, checkpoint_path=store.path / "checkpoint.pt", progress=progress
+        ins,
+        outs,
+        schedule,
+        checkpoint_path=store.path / "checkpoint.pt",
+        progress=progress,
+        on_epoch=snapshot,
     )
     store.save_table(
         "losses",
@@ -288,16 +384,7 @@ def _train_or_reuse(
             }
         ),
     )
-    window = schedule.window
-    meta = {
-        "task": spec.name,
-        "method": method,
-        "f0": spec.f0,
-        "window": None if window is None else min(window, min(len(a) for a in ins) - 1),
-        "n_sequences": len(ins),
-        "epochs_run": len(result.losses),
-        **{f"schedule_{k}": v for k, v in asdict(schedule).items()},
-    }
+    meta["epochs_run"] = len(result.losses)
     save_model(weights, result.net, result.in_norm, result.out_norm, meta)
     return weights, False
 

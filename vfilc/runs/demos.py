@@ -44,6 +44,8 @@ from vfilc.core.config import (
     CONTROL_HZ,
     DATA_DIR,
     DEMO_FREQ_RTOL,
+    HELD_OUT_PER_SETTING,
+    HELD_OUT_SEED0,
     LEARNED_JOINTS,
     MAX_SHAKING_DEMO_S,
     OPERATOR_GRIP_SCALE,
@@ -76,6 +78,7 @@ __all__ = [
     "record_demo",
     "phase_snapshots",
     "generate_demos",
+    "held_out_dir",
     "envelope_run",
     "video_demo",
     "states_file",
@@ -129,19 +132,27 @@ def demo_duration(task: str, profile: str | Profile) -> float:
     return min(d, MAX_SHAKING_DEMO_S) if task == "shaking" else d
 
 
-def demo_plan(task: str, profile: str | Profile) -> list[DemoSpec]:
+def demo_plan(task: str, profile: str | Profile, *, held_out: bool = False) -> list[DemoSpec]:
     """The paper's protocol for ``task``: conditions × metronome frequencies × repetitions.
 
-    Demonstration k (in this order) is given operator seed k.
+    Demonstration k (in this order) is given operator seed k.  With ``held_out``, the
+    demonstrations no model trains on, for the learning chapter's held-out loss:
+    ``config.HELD_OUT_PER_SETTING`` per setting, ids ``..._h<rep>``, operator seeds from
+    ``config.HELD_OUT_SEED0`` on (past every planned one).
     """
+    if not isinstance(held_out, bool):
+        raise ConfigError(f"held_out must be True or False, got {held_out!r}")
     spec = check_task(task)
     duration = demo_duration(task, profile)
+    if held_out:
+        reps, tag, k = HELD_OUT_PER_SETTING, "h", HELD_OUT_SEED0
+    else:
+        reps, tag, k = spec.demos_per_setting, "r", 0
     out = []
-    k = 0
     for cond in spec.demo_conditions:
         for f in spec.demo_freqs:
-            for rep in range(spec.demos_per_setting):
-                demo_id = f"{task}_{cond}_f{f:.2f}_r{rep}"
+            for rep in range(reps):
+                demo_id = f"{task}_{cond}_f{f:.2f}_{tag}{rep}"
                 out.append(DemoSpec(demo_id, task, cond, float(f), rep, k, duration))
                 k += 1
     return out
@@ -543,6 +554,12 @@ def _make_demo(job: _DemoJob) -> dict[str, object]:
     return json.loads(json.dumps(_jsonable(run.summary)))
 
 
+def held_out_dir(out_dir: str | Path | None = None) -> Path:
+    """Where the held-out demonstrations lie: ``held_out/`` in the demonstrations' folder
+    (``out_dir``, default ``DATA_DIR/demos``)."""
+    return (Path(out_dir) if out_dir is not None else DATA_DIR / "demos") / "held_out"
+
+
 def generate_demos(
     task: str,
     profile: str | Profile,
@@ -551,8 +568,13 @@ def generate_demos(
     progress: bool = True,
     workers: int = 1,
     address: str | None = None,
+    held_out: bool = False,
 ) -> pd.DataFrame:
     """Make sure ``task``'s demonstrations of ``profile`` exist; return the index.
+
+    With ``held_out``, the held-out ones of :func:`demo_plan` instead, under
+    ``held_out_dir(out_dir)/<task>/`` (load them with
+    ``vfilc.learning.training.load_demos(task, held_out_dir())``).
 
     Files under ``out_dir/<task>/`` (default ``DATA_DIR/demos``) whose stored configuration
     and code hashes match the current ones are reused; missing or stale ones are generated,
@@ -565,9 +587,9 @@ def generate_demos(
 
     spec = check_task(task)
     prof = check_profile(profile)
-    plan = demo_plan(task, prof)
+    plan = demo_plan(task, prof, held_out=held_out)
     base = Path(out_dir) if out_dir is not None else DATA_DIR / "demos"
-    folder = base / spec.name
+    folder = (held_out_dir(base) if held_out else base) / spec.name
     folder.mkdir(parents=True, exist_ok=True)
     key = {"config_hash": config_hash(task, prof), "code_hash": code_hash()}
     t0 = time.perf_counter()

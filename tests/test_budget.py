@@ -1,0 +1,180 @@
+"""The learning chapter's training-budget study: which models it keeps, which demonstrations
+it holds out, what it runs, and how its page reads the curves."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from vfilc.book.budget import budget_caption, budget_lines, budget_points, budget_rises
+from vfilc.core.config import (
+    EXTRAPOLATION_GRIDS,
+    HELD_OUT_SEED0,
+    TASKS,
+    ConfigError,
+)
+from vfilc.learning.model import Normalizer, VFILCNet, save_model
+from vfilc.learning.train import TrainingSchedule
+from vfilc.learning.training import (
+    SNAPSHOTS,
+    model_snapshots,
+    schedule_for,
+    snapshot_epochs,
+    teacher_forced_loss,
+)
+from vfilc.runs import demos
+from vfilc.runs.budget import budget_specs
+
+
+def _schedule(epochs: int, **more) -> TrainingSchedule:
+    return TrainingSchedule(epochs=epochs, window=None, windows_per_sequence=None, hidden=8,
+                            num_layers=1, plateau_stop=False, **more)  # fmt: skip
+
+
+def test_snapshot_epochs_are_the_quarters_rounded_up() -> None:
+    assert snapshot_epochs(_schedule(12)) == (3, 6, 9, 12)
+    assert snapshot_epochs(_schedule(10)) == (3, 5, 8, 10)
+    assert snapshot_epochs(_schedule(2)) == (1, 2)
+    assert snapshot_epochs(schedule_for("full"))[-1] == schedule_for("full").epochs
+    with pytest.raises(ConfigError, match="must be a TrainingSchedule"):
+        snapshot_epochs(12)
+
+
+def test_held_out_plan_is_one_per_setting_by_operators_no_training_demo_has() -> None:
+    for task in TASKS:
+        plan = demos.demo_plan(task, "ci")
+        held = demos.demo_plan(task, "ci", held_out=True)
+        spec = TASKS[task]
+        assert len(held) == len(spec.demo_conditions) * len(spec.demo_freqs)
+        assert {d.seed for d in held}.isdisjoint({d.seed for d in plan})
+        assert min(d.seed for d in held) == HELD_OUT_SEED0
+        assert all(d.demo_id.endswith("_h0") for d in held)
+        assert {(d.condition, d.frequency) for d in held} == {
+            (d.condition, d.frequency) for d in plan
+        }
+    with pytest.raises(ConfigError, match="held_out must be True or False"):
+        demos.demo_plan("wiping", "ci", held_out="yes")
+    assert demos.held_out_dir("/x").as_posix() == "/x/held_out"
+
+
+def _save(path, seed: int, epochs_run: int) -> None:
+    torch.manual_seed(seed)
+    net = VFILCNet(hidden=8, num_layers=1)
+    rng = np.random.default_rng(seed)
+    in_norm = Normalizer().fit(rng.normal(size=(50, 22)))
+    out_norm = Normalizer().fit(rng.normal(size=(50, 42)))
+    save_model(path, net, in_norm, out_norm, {"epochs_run": epochs_run})
+
+
+def _model_with_snapshots(tmp_path, kept=(1, 2, 3), epochs_run=4):
+    weights = tmp_path / "model.pt"
+    _save(weights, 0, epochs_run)
+    (tmp_path / SNAPSHOTS).mkdir()
+    for e in kept:
+        _save(tmp_path / SNAPSHOTS / f"e{e}.pt", e, e)
+    return weights
+
+
+def test_model_snapshots_lists_the_kept_budgets_and_the_model_last(tmp_path) -> None:
+    weights = _model_with_snapshots(tmp_path, kept=(1, 2, 3, 4), epochs_run=4)
+    snaps = model_snapshots(weights)
+    assert list(snaps) == [1, 2, 3, 4]
+    assert snaps[4] == weights  # the model itself stands for its own epochs
+    other = tmp_path / "other"
+    other.mkdir()
+    _save(other / "model.pt", 0, 4)
+    with pytest.raises(FileNotFoundError, match="snapshots is missing"):
+        model_snapshots(other / "model.pt")
+
+
+def test_teacher_forced_loss_is_the_next_step_mse_with_the_models_normalisers(tmp_path) -> None:
+    from vfilc.learning.model import load_model
+
+    weights = tmp_path / "model.pt"
+    _save(weights, 3, 1)
+    rng = np.random.default_rng(1)
+    ins = [rng.normal(size=(12, 22)), rng.normal(size=(12, 22)), rng.normal(size=(7, 22))]
+    outs = [rng.normal(size=(len(a), 42)) for a in ins]
+    net, in_norm, out_norm, _ = load_model(weights)
+    errs = []
+    with torch.no_grad():
+        for a, b in zip(ins, outs, strict=True):
+            pred, _ = net(torch.from_numpy(in_norm.transform(a[:-1])).float()[None])
+            errs.append((pred[0].double().numpy() - out_norm.transform(b[1:])) ** 2)
+    expected = float(np.concatenate([e.ravel() for e in errs]).mean())
+    assert teacher_forced_loss(weights, ins, outs) == pytest.approx(expected, rel=1e-6)
+    with pytest.raises(ConfigError, match="same number"):
+        teacher_forced_loss(weights, ins, outs[:2])
+
+
+def test_budget_specs_run_every_budget_at_every_point_with_one_seed(tmp_path) -> None:
+    weights = _model_with_snapshots(tmp_path)
+    specs = budget_specs("wiping", "ci", weights)
+    grid = EXTRAPOLATION_GRIDS["ci"]["wiping"]
+    conds = TASKS["wiping"].conditions
+    assert len(specs) == len(conds) * len(grid) * 4
+    assert {s.method for s in specs} == {"vfilc"}
+    assert {(s.n_iterations, s.max_retries, s.gain_set) for s in specs} == {(1, 0, "basic")}
+    by_point: dict = {}
+    for s in specs:
+        by_point.setdefault((s.condition, s.f_cmd), []).append(s)
+    assert len(by_point) == len(conds) * len(grid)
+    for group in by_point.values():
+        assert len({s.seed for s in group}) == 1  # the budgets meet the same seed
+        assert len({s.model_path for s in group}) == 4
+    assert len({g[0].seed for g in by_point.values()}) == len(by_point)
+
+
+def _table(rows) -> pd.DataFrame:
+    cols = ["epochs", "condition", "f_cmd", "f_res", "failure"]
+    d = pd.DataFrame(rows, columns=cols)
+    return d.assign(iteration=1, attempt=0, success=d["failure"] == "")
+
+
+def test_budget_rises_reads_each_curve_up_to_its_first_failure() -> None:
+    nan = math.nan
+    table = _table([
+        # 4 epochs, h10cm: rises 0.3 -> 0.6 -> 1.0, fails at 1.4, a slow wipe past it
+        (4, "h10cm", 0.3, 0.31, ""), (4, "h10cm", 0.6, 0.58, ""), (4, "h10cm", 1.0, 0.95, ""),
+        (4, "h10cm", 1.4, nan, "speed_limit"), (4, "h10cm", 2.0, 0.5, ""),
+        # 2 epochs, h10cm: falls at 1.0 (0.60 after 0.62), no failure
+        (2, "h10cm", 0.3, 0.33, ""), (2, "h10cm", 0.6, 0.62, ""), (2, "h10cm", 1.0, 0.60, ""),
+        (2, "h10cm", 1.4, 0.9, ""), (2, "h10cm", 2.0, 1.1, ""),
+        # 4 epochs, h15cm: fails at its first command
+        (4, "h15cm", 0.3, nan, "no_round_trip_15s"), (4, "h15cm", 0.6, 0.6, ""),
+        (4, "h15cm", 1.0, 0.9, ""), (4, "h15cm", 1.4, 1.2, ""), (4, "h15cm", 2.0, 1.3, ""),
+    ])  # fmt: skip
+    points = budget_points({"wiping": table})
+    r = budget_rises(points).set_index(["condition", "epochs"])
+    a = r.loc[("h10cm", 4)]
+    assert a.rises and a.first_failure == 1.4 and a.failure_kind == "speed_limit"
+    assert a.before == 3 and math.isnan(a.falls_at)
+    assert (a.peak, a.peak_at) == (0.95, 1.0)
+    b = r.loc[("h10cm", 2)]
+    assert not b.rises and b.falls_at == 1.0 and math.isnan(b.first_failure)
+    assert (b.peak, b.peak_at) == (1.1, 2.0)
+    c = r.loc[("h15cm", 4)]
+    assert not c.rises and c.before == 0 and c.first_failure == 0.3
+
+    losses = {"wiping": pd.DataFrame({"epochs": [2, 4], "held_out": [0.02, 0.015],
+                                      "training": [0.01, 0.008]})}  # fmt: skip
+    text = budget_lines(budget_rises(points), losses)
+    assert "0.0200 after 2 epochs to 0.0150 after 4" in text
+    assert "it fell by 25 % (on the training demonstrations it fell by 20 %)" in text
+    assert "0 of 1 after 2 epochs (h10cm falls at 1 Hz)" in text
+    assert "1 of 2 after 4 epochs (h15cm fails first at 0.3 Hz (no_round_trip_15s))" in text
+    assert "h10cm 0.95 Hz at a 1 Hz command, first failure at 1.4 Hz (speed_limit)" in text
+    cap = budget_caption(points, {"wiping": 6})
+    assert "after 2 and 4 epochs" in cap and "wiping 5 commands" in cap
+    assert "wiping 6 per task" in cap
+
+
+def test_budget_points_refuse_a_table_without_budgets() -> None:
+    with pytest.raises(ConfigError, match="lacks"):
+        budget_points({"wiping": pd.DataFrame({"f_cmd": [1.0]})})
+    with pytest.raises(ConfigError, match="unknown task|task"):
+        budget_points({"sweeping": _table([(1, "h10cm", 1.0, 1.0, "")])})

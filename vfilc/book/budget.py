@@ -1,0 +1,163 @@
+"""What the learning chapter computes from its training-budget study
+(:mod:`vfilc.runs.budget`): the curve points, whether each curve rises, and the page's text.
+
+A curve *rises* when plain VFIL's real frequency grows with every command below the first
+command whose attempt failed (any kind: speed limit, grasp, no round trip, ...), over at
+least two such commands; what happens past that failure is drawn but not judged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import pandas as pd
+
+from vfilc.core.config import ConfigError, check_task
+
+__all__ = ["budget_points", "budget_rises", "budget_caption", "budget_lines"]
+
+_POINT_COLUMNS = ["task", "condition", "epochs", "f_cmd", "f_res", "failure"]
+
+
+def budget_points(curves: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
+    """One row per task, condition, budget and command: ``f_res`` of its one attempt, or
+    NaN and its ``failure`` ("" where it succeeded).  ``curves`` maps a task to
+    :func:`vfilc.runs.budget.run_budget_curves`' table."""
+    rows = []
+    for task, table in curves.items():
+        check_task(task)
+        missing = {"epochs", "condition", "f_cmd", "f_res", "failure", "iteration"} - set(table)
+        if missing:
+            raise ConfigError(f"{task}: the budget table lacks {sorted(missing)}")
+        first = table[table["iteration"] == 1]
+        if "attempt" in first:
+            first = first[first["attempt"] == 0]
+        d = first.assign(task=task, failure=first["failure"].fillna("").astype(str))
+        d.loc[d["failure"] != "", "f_res"] = math.nan
+        rows.append(d[_POINT_COLUMNS])
+    if not rows:
+        raise ConfigError("curves must hold at least one task's table")
+    out = pd.concat(rows, ignore_index=True)  # tasks in the given order, each sorted
+    order = {t: k for k, t in enumerate(curves)}
+    out = out.assign(_k=out["task"].map(order))
+    return out.sort_values(["_k", "condition", "epochs", "f_cmd"], ignore_index=True).drop(
+        columns="_k"
+    )
+
+
+def budget_rises(points: pd.DataFrame) -> pd.DataFrame:
+    """Per task, condition and budget: ``first_failure`` (the lowest failed command, NaN if
+    none) and its ``failure_kind``, ``before`` (the commands below it), ``rises`` (see the
+    module's text), ``falls_at`` (the first command below the failure where f_res fell,
+    NaN if none), and ``peak`` with ``peak_at``: the fastest wipe, stir or shake of the
+    curve and its command."""
+    rows = []
+    for (task, cond, epochs), d in points.groupby(["task", "condition", "epochs"], sort=False):
+        d = d.sort_values("f_cmd")
+        failed = d[d["failure"] != ""]
+        first = float(failed["f_cmd"].min()) if len(failed) else math.inf
+        kind = str(failed.iloc[0]["failure"]) if len(failed) else ""
+        below = d[d["f_cmd"] < first]
+        cmds, values = below["f_cmd"].to_list(), below["f_res"].to_list()
+        pairs = zip(cmds[1:], values[:-1], values[1:], strict=True)
+        falls = [c for c, a, b in pairs if b <= a]
+        ok = d[d["failure"] == ""]
+        best = ok.loc[ok["f_res"].idxmax()] if len(ok) else None
+        rows.append({
+            "task": task, "condition": cond, "epochs": int(epochs),
+            "first_failure": first if math.isfinite(first) else math.nan,
+            "failure_kind": kind, "before": len(below),
+            "rises": len(below) >= 2 and not falls,
+            "falls_at": float(falls[0]) if falls else math.nan,
+            "peak": float(best["f_res"]) if best is not None else math.nan,
+            "peak_at": float(best["f_cmd"]) if best is not None else math.nan,
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def _epochs_list(values) -> str:
+    e = sorted({int(v) for v in values})
+    return ", ".join(str(v) for v in e[:-1]) + f" and {e[-1]}" if len(e) > 1 else str(e[0])
+
+
+def budget_caption(points: pd.DataFrame, held_out: Mapping[str, int]) -> str:
+    """The study figure's caption, from what it draws: the budgets, the commands per
+    curve and the held-out demonstrations behind each task's held-out loss
+    (``held_out``: task -> count)."""
+    n_cmd = ", ".join(f"{t} {d.f_cmd.nunique()}" for t, d in points.groupby("task", sort=False))
+    held = ", ".join(f"{t} {n}" for t, n in held_out.items())
+    return (
+        f"The training budget: the models after {_epochs_list(points['epochs'])} epochs of "
+        "each task's training (the last is the model every later chapter runs). Top row: the "
+        "loss per epoch while training (lines, with the training's input and label noise) "
+        "and, at each budget, the next-step loss without noise on whole demonstrations "
+        f"(filled markers: held-out demonstrations of operators no model saw, {held} per "
+        "task; hollow: the training demonstrations), for the VFIL model and the chosen "
+        "non-VFIL baseline. Other rows: plain VFIL (one autonomous iteration, label = command, "
+        "no ILC) of each budget's VFIL model, real frequency against the command on each "
+        f"condition ({n_cmd} commands per curve), one attempt per point with the same seed "
+        "at every budget; a cross on the axis is a failed attempt, the grey band the "
+        "demonstrated frequencies, the dotted line $f^{res} = f^{cmd}$. There is no "
+        "counterpart in the paper."
+    )
+
+
+def _change(a: float, b: float) -> str:
+    """How ``b`` compares with ``a``: 'fell by 12 %', 'rose by 3 %', 'stayed within 0.5 %'."""
+    p = 100 * (a - b) / a
+    if abs(p) < 0.5:
+        return "stayed within 0.5 %"
+    return f"fell by {p:.0f} %" if p > 0 else f"rose by {-p:.0f} %"
+
+
+def budget_lines(rises: pd.DataFrame, losses: Mapping[str, pd.DataFrame]) -> str:
+    """What the study shows, computed: per task, the held-out loss from the first to the last
+    budget and between the last two, and at every budget on how many conditions the curve
+    rises to its first failure (and where the others fall or fail)."""
+    lines = []
+    for task, r in rises.groupby("task", sort=False):
+        lo = losses[task].sort_values("epochs")
+        e = lo["epochs"].to_list()
+        h = lo["held_out"].to_list()
+        t = lo["training"].to_list()
+        text = (
+            f"- **{task}**: the VFIL model's held-out loss went from {h[0]:.4f} after {e[0]} "
+            f"epochs to {h[-1]:.4f} after {e[-1]}"
+        )
+        if len(e) > 1:
+            text += (
+                f"; over the last {e[-1] - e[-2]} epochs it {_change(h[-2], h[-1])} "
+                f"(on the training demonstrations it {_change(t[-2], t[-1])})"
+            )
+        parts = []
+        for epochs, g in r.groupby("epochs"):
+            up = g[g["rises"]]
+            down = [
+                f"{x.condition} falls at {x.falls_at:g} Hz"
+                if x.falls_at == x.falls_at
+                else f"{x.condition} fails first at {x.first_failure:g} Hz ({x.failure_kind})"
+                if x.before < 2
+                else f"{x.condition}"
+                for x in g[~g["rises"]].itertuples()
+            ]
+            s = f"{len(up)} of {len(g)} after {epochs} epochs"
+            parts.append(s + (f" ({'; '.join(down)})" if down else ""))
+        text += (
+            ". Conditions on which plain VFIL's curve rises up to its first failure: "
+            + ", ".join(parts)
+            + "."
+        )
+        last = r[r["epochs"] == r["epochs"].max()]
+        peaks = "; ".join(
+            f"{x.condition} {x.peak:.2f} Hz at a {x.peak_at:g} Hz command"
+            + (
+                f", first failure at {x.first_failure:g} Hz ({x.failure_kind})"
+                if x.first_failure == x.first_failure
+                else ", no failure on the grid"
+            )
+            for x in last.itertuples()
+        )
+        text += f" Its fastest motion at {int(last['epochs'].iloc[0])} epochs: {peaks}."
+        lines.append(text)
+    return "\n".join(lines)

@@ -1,0 +1,132 @@
+"""The learning chapter's training-budget study (issue 21): what more epochs buy.
+
+Every training of the learning stage keeps its model after a few budgets
+(:func:`vfilc.learning.training.snapshot_epochs`, fractions ``config.BUDGET_FRACTIONS`` of
+the profile's epochs).  For each task's VFIL model this module measures, at every budget:
+
+* the **held-out loss**: the next-step loss on demonstrations that no model trains on,
+  recorded by operators of their own seeds (``demo_plan(..., held_out=True)``), beside
+  the same measure on the training demonstrations;
+* the **extrapolation curve** of plain VFIL: one autonomous iteration with the label set to
+  the command (the first iteration of a VFILC trial, before any ILC step), at every command
+  of the Beyond chapter's grid (``config.EXTRAPOLATION_GRIDS``) on every condition of the
+  task, one attempt each (no retry: a failure is the point's result).  Every budget meets the
+  same seeds, so the budgets differ only in their model.
+
+The attempts are stored per trial (:func:`vfilc.runs.protocol.run_stage`), so a rerun resumes
+and an unchanged one reuses; the tables go to ``data/results/learning/``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from vfilc.core.config import DATA_DIR, ConfigError, Profile, check_profile, check_task
+from vfilc.ilc.extrapolation import extrapolation_commands
+from vfilc.learning.model import load_model
+from vfilc.learning.training import (
+    load_demos,
+    model_snapshots,
+    sequences_from_demo,
+    teacher_forced_loss,
+)
+from vfilc.runs.demos import held_out_dir
+from vfilc.runs.experiment import TrialSpec, run_trial
+from vfilc.runs.protocol import run_stage, trial_seed
+
+__all__ = ["budget_specs", "run_budget_curves", "run_budget_trial", "budget_losses"]
+
+#: added to the caller's seed, apart from the protocol's and the Beyond chapter's seeds
+_SEED_OFFSET = 11
+
+
+def _out(out_dir: Path | None) -> Path:
+    return (out_dir if out_dir is not None else DATA_DIR / "results") / "learning"
+
+
+def budget_specs(task: str, profile: str | Profile, weights: str | Path, *,
+                 seed: int = 0) -> list[TrialSpec]:  # fmt: skip
+    """One plain-VFIL trial (one iteration, no retry) per budget of the VFIL model
+    ``weights``, condition and command of the task's grid."""
+    spec = check_task(task)
+    prof = check_profile(profile)
+    snaps = model_snapshots(weights)
+    out = []
+    for ci, cond in enumerate(spec.conditions):
+        for f_cmd in extrapolation_commands(spec.name, prof.name):
+            ts = trial_seed(seed + _SEED_OFFSET, f_cmd, ci, 0)  # the same for every budget
+            for path in snaps.values():
+                out.append(TrialSpec(task=spec.name, method="vfilc", condition=cond,
+                                     f_cmd=f_cmd, gain_set="basic", trial=0, n_iterations=1,
+                                     max_retries=0, model_path=str(path), seed=ts))  # fmt: skip
+    return out
+
+
+def run_budget_curves(
+    task: str,
+    profile: str | Profile,
+    weights: str | Path,
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    seed: int = 0,
+    out_dir: Path | None = None,
+    progress: bool = True,
+) -> pd.DataFrame:
+    """Run (or resume) :func:`budget_specs`: the attempts' table with an ``epochs`` column
+    (the budget of the model each attempt ran), also written to
+    ``data/results/learning/budget_curves_<task>.csv``."""
+    spec = check_task(task)
+    prof = check_profile(profile)
+    specs = budget_specs(spec.name, prof, weights, seed=seed)
+    root = _out(out_dir)
+    config = {"task": spec.name, "profile": prof, "seed": seed, "what": "budget curves"}
+    return run_stage(specs, root / "trials", f"budget_{spec.name}", config,
+                     csv=root / f"budget_curves_{spec.name}.csv", fn=run_budget_trial,
+                     code="budget", workers=workers, address=address,
+                     progress=progress)  # fmt: skip
+
+
+def run_budget_trial(spec: TrialSpec) -> pd.DataFrame:
+    """:func:`vfilc.runs.experiment.run_trial` with the budget of its model, ``epochs`` (the
+    epochs the model file says it ran); module level, for worker processes."""
+    table = run_trial(spec)
+    return table.assign(epochs=int(load_model(spec.model_path)[3]["epochs_run"]))
+
+
+def _first_offsets(demos, task: str, method: str) -> tuple[list, list]:
+    """Each demonstration's sequence at the first of its resampling offsets (the others are
+    the same motion sampled a fraction of a model step later)."""
+    spec = check_task(task)
+    ins, outs = [], []
+    for table, f, _ in demos:
+        i, o = sequences_from_demo(table, f, method, spec.f0, max_s=spec.extra.get("max_demo_s"))
+        ins.append(i[0])
+        outs.append(o[0])
+    return ins, outs
+
+
+def budget_losses(
+    task: str,
+    method: str,
+    weights: str | Path,
+    *,
+    demos_dir: Path | None = None,
+) -> pd.DataFrame:
+    """Per budget of the model ``weights``: ``epochs``, the ``held_out`` and the ``training``
+    next-step loss (:func:`vfilc.learning.training.teacher_forced_loss`, each demonstration
+    once, at its first resampling offset) on the held-out and on the training
+    demonstrations of ``task`` (``demos_dir``, default ``DATA_DIR/demos``)."""
+    spec = check_task(task)
+    held = load_demos(spec.name, held_out_dir(demos_dir))
+    if not held:
+        raise ConfigError(f"no successful held-out demonstration of {spec.name}")
+    h_in, h_out = _first_offsets(held, spec.name, method)
+    t_in, t_out = _first_offsets(load_demos(spec.name, demos_dir), spec.name, method)
+    rows = []
+    for e, path in model_snapshots(weights).items():
+        rows.append({"epochs": e, "held_out": teacher_forced_loss(path, h_in, h_out),
+                     "training": teacher_forced_loss(path, t_in, t_out)})  # fmt: skip
+    return pd.DataFrame(rows)
