@@ -258,3 +258,44 @@ def test_pairing_over_one_trial_is_singular_and_small_errors_keep_a_digit():
     assert _plus_minus(0.27, 0.00001) == "0.2700 ± 0.0000"  # at most four decimals
     assert _plus_minus(0.7, 0.05) == "0.70 ± 0.05"
     assert _plus_minus(0.7, float("nan")) == "0.70 ± nan"
+
+
+def test_departures_list_wiping_failures_of_other_kinds_the_paper_did_not_see():
+    """The paper saw no failure of another kind than the speed limit in wiping; ours at the
+    extrapolated command are listed, counted by kind, and the listed-row count stays that
+    of the comparison table."""
+    from vfilc.book.report import departures
+
+    t = _table(0.7).assign(f_cmd=1.4)
+    vf = t.index[t.method == "vfilc"]
+    t.loc[vf[:3], ["success", "failure"]] = [False, "grasp_lost"]
+    t.loc[vf[3:4], ["success", "failure"]] = [False, "speed_limit"]
+    t.loc[vf[4:5], ["success", "failure"]] = [False, "no_round_trip_15s"]
+    cmp = _cmp(("all VFILC", "low rate", 90.0, 73.0, "%"))
+    text = departures("wiping", cmp, t)
+    n = int((t.method == "vfilc").sum())
+    assert (
+        f"failures of other kinds than `speed_limit` (a row the comparison table does not "
+        f"have): ours 4 of {n} attempts ({100 * 4 / n:.0f} %: grasp_lost 3, "
+        "no_round_trip_15s 1); the paper observed none." in text
+    )
+    assert "1 of the task's 1 rows are listed; below them, one count" in text
+    assert "other kinds" not in departures("wiping", cmp, _table(0.7).assign(f_cmd=1.4))
+    assert "other kinds" not in departures("shaking", cmp.assign(task="shaking"), t)
+
+
+def test_findings_place_the_trained_commands_failures_by_gain_set_and_reference():
+    from vfilc.book.report import findings
+
+    t = _table(0.7).assign(f_cmd=0.6)
+    kd = t.index[(t.method == "vfilc") & (t.gain_set == "large_kd")]
+    t.loc[kd[:2], ["success", "failure"]] = [False, "no_round_trip_15s"]
+    t.loc[kd[:2], "f_ref"] = [0.2, 0.45]
+    n_basic = int(((t.method == "vfilc") & (t.gain_set == "basic")).sum())
+    text = findings("wiping", t)
+    assert (
+        f"VFILC's 2 failed attempts at the trained 0.6 Hz, per gain set (failed of "
+        f"attempted): basic 0 of {n_basic}; large_kd 2 of {len(kd)}. Their references ran "
+        "from 0.20 to 0.45 Hz; 1 of 2 lay below the slowest demonstration (0.4 Hz)." in text
+    )
+    assert "at the trained" not in findings("wiping", _table(0.7).assign(f_cmd=0.6))

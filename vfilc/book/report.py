@@ -292,6 +292,7 @@ def findings(task: str, table: pd.DataFrame) -> str:
                 f"{g.f_ref.mean():.2f} Hz, the successful attempts there at {there}"
             )
         text += "\n\nVFILC's grasp-related failures, by command: " + "; ".join(parts) + "."
+    text += _trained_failures(task, vf)
     # 4. convergence against the measured slope
     lines = []
     for _, r in conv.iterrows():
@@ -318,6 +319,41 @@ def findings(task: str, table: pd.DataFrame) -> str:
             "the spectral radius is below 1):\n\n" + "\n".join(lines)
         )
     return text
+
+
+def _trained_failures(task: str, vf: pd.DataFrame) -> str:
+    """Where VFILC failed at the trained command: per gain set, and how many of those
+    attempts ran a reference below the slowest demonstration (the model's answer there is
+    its own extrapolation, downwards).  Empty where nothing failed there."""
+    spec = check_task(task)
+    f_lo = min(spec.trial_freqs)
+    at = vf[np.isclose(vf.f_cmd, f_lo)]
+    bad = at[~at.success.astype(bool)]
+    if bad.empty:
+        return ""
+    per = "; ".join(
+        f"{g} {int((~a.success.astype(bool)).sum())} of {len(a)}"
+        for g, a in at.groupby("gain_set", sort=False)
+    )
+    refs = bad.f_ref[np.isfinite(bad.f_ref.astype(float))]
+    slowest = min(spec.demo_freqs)
+    text = (
+        f"\n\nVFILC's {len(bad)} failed attempts at the trained {f_lo:g} Hz, per gain set "
+        f"(failed of attempted): {per}."
+    )
+    if len(refs):
+        below = int((refs < slowest).sum())
+        text += (
+            f" Their references ran from {refs.min():.2f} to {refs.max():.2f} Hz; {below} of "
+            f"{len(refs)} lay below the slowest demonstration ({slowest:g} Hz)."
+        )
+    return text
+
+
+#: Tasks whose paper reports no failure of any other kind than those it counts (wiping:
+#: "No other types of failures were observed", Results/Wiping); :func:`departures` lists
+#: ours of other kinds at the extrapolated command as a departure.
+NO_OTHER_FAILURES: dict[str, str] = {"wiping": "speed_limit"}
 
 
 def _plain(v: float, unit: str) -> str:
@@ -418,10 +454,22 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
     within = f"; the other {rest} {'lies' if rest == 1 else 'lie'} within these bounds"
     text = (
         f"**Where this run departs from the paper.** Listed: {departure_rule()}. "
-        f"{len(out)} of the task's {len(rows)} rows are listed{within if rest else ''}.\n\n"
+        f"{len(out)} of the task's {len(rows)} rows are listed{within if rest else ''}"
     )
-    text += "\n".join(out) if out else "* nowhere."
     f_hi = max(spec.trial_freqs)
+    if spec.name in NO_OTHER_FAILURES:
+        kind = NO_OTHER_FAILURES[spec.name]
+        at = table[(table.method == "vfilc") & np.isclose(table.f_cmd, f_hi)]
+        other = at[~at.success.astype(bool) & (at.failure.astype(str) != kind)]
+        if len(other):
+            out.append(
+                f"* VFILC at {f_hi:g} Hz, failures of other kinds than `{kind}` (a row the "
+                f"comparison table does not have): ours {len(other)} of {len(at)} attempts "
+                f"({100 * len(other) / len(at):.0f} %: {fmt_failures(other.failure)}); the "
+                "paper observed none."
+            )
+            text += "; below them, one count the paper states in words"
+    text += ".\n\n" + ("\n".join(out) if out else "* nowhere.")
     vf = table[(table.method == "vfilc") & np.isclose(table.f_cmd, f_hi)]
     ok = vf[vf.success.astype(bool)]
     why = []
