@@ -27,7 +27,7 @@ from vfilc.learning.training import (
     teacher_forced_loss,
 )
 from vfilc.runs import demos
-from vfilc.runs.budget import budget_specs
+from vfilc.runs.budget import budget_losses, budget_specs
 
 
 def _schedule(epochs: int, **more) -> TrainingSchedule:
@@ -127,6 +127,12 @@ def test_budget_specs_run_every_budget_at_every_point_with_one_seed(tmp_path) ->
         assert len({s.seed for s in group}) == 1  # the budgets meet the same seed
         assert len({s.model_path for s in group}) == 4
     assert len({g[0].seed for g in by_point.values()}) == len(by_point)
+    with pytest.raises(ConfigError, match="seed"):
+        budget_specs("wiping", "ci", weights, seed=-1)
+    with pytest.raises(ConfigError, match="profile"):
+        budget_specs("wiping", "fast", weights)
+    with pytest.raises(ConfigError, match="method"):
+        budget_losses("wiping", "lstm", weights)
 
 
 def _table(rows) -> pd.DataFrame:

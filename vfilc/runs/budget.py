@@ -23,7 +23,15 @@ from pathlib import Path
 
 import pandas as pd
 
-from vfilc.core.config import DATA_DIR, ConfigError, Profile, check_profile, check_task
+from vfilc.core.config import (
+    DATA_DIR,
+    ConfigError,
+    Profile,
+    check_method,
+    check_profile,
+    check_seed,
+    check_task,
+)
 from vfilc.ilc.extrapolation import extrapolation_commands
 from vfilc.learning.model import load_model
 from vfilc.learning.training import (
@@ -52,6 +60,7 @@ def budget_specs(task: str, profile: str | Profile, weights: str | Path, *,
     ``weights``, condition and command of the task's grid."""
     spec = check_task(task)
     prof = check_profile(profile)
+    check_seed(seed, "seed")
     snaps = model_snapshots(weights)
     out = []
     for ci, cond in enumerate(spec.conditions):
@@ -120,6 +129,7 @@ def budget_losses(
     once, at its first resampling offset) on the held-out and on the training
     demonstrations of ``task`` (``demos_dir``, default ``DATA_DIR/demos``)."""
     spec = check_task(task)
+    method = check_method(method)
     held = load_demos(spec.name, held_out_dir(demos_dir))
     if not held:
         raise ConfigError(f"no successful held-out demonstration of {spec.name}")
