@@ -156,23 +156,27 @@ def test_budget_rises_reads_each_curve_up_to_its_first_failure() -> None:
     ])  # fmt: skip
     points = budget_points({"wiping": table})
     r = budget_rises(points).set_index(["condition", "epochs"])
+    # judged from the slowest demonstration (0.4 Hz) up: 0.6 and 1.0 Hz before the failure
     a = r.loc[("h10cm", 4)]
     assert a.rises and a.first_failure == 1.4 and a.failure_kind == "speed_limit"
-    assert a.before == 3 and math.isnan(a.falls_at)
+    assert a.before == 2 and math.isnan(a.falls_at) and a.below_band == ""
     assert (a.peak, a.peak_at) == (0.95, 1.0)
     b = r.loc[("h10cm", 2)]
     assert not b.rises and b.falls_at == 1.0 and math.isnan(b.first_failure)
     assert (b.peak, b.peak_at) == (1.1, 2.0)
+    # a failure below the band is listed on its own; the curve above it rises
     c = r.loc[("h15cm", 4)]
-    assert not c.rises and c.before == 0 and c.first_failure == 0.3
+    assert c.rises and c.before == 4 and math.isnan(c.first_failure)
+    assert c.below_band == "0.3 Hz no_round_trip_15s"
 
     losses = {"wiping": pd.DataFrame({"epochs": [2, 4], "held_out": [0.02, 0.015],
                                       "training": [0.01, 0.008]})}  # fmt: skip
     text = budget_lines(budget_rises(points), losses)
     assert "0.0200 after 2 epochs to 0.0150 after 4" in text
     assert "it fell by 25 % (on the training demonstrations it fell by 20 %)" in text
-    assert "0 of 1 after 2 epochs (h10cm falls at 1 Hz)" in text
-    assert "1 of 2 after 4 epochs (h15cm fails first at 0.3 Hz (no_round_trip_15s))" in text
+    assert "rises from the slowest demonstration (0.4 Hz) up to its first failure" in text
+    assert "0 of 1 after 2 epochs (h10cm falls at 1 Hz), 2 of 2 after 4 epochs." in text
+    assert "Failures below 0.4 Hz: h15cm after 4 epochs: 0.3 Hz no_round_trip_15s." in text
     assert "h10cm 0.95 Hz at a 1 Hz command, first failure at 1.4 Hz (speed_limit)" in text
     cap = budget_caption(points, {"wiping": 6})
     assert "after 2 and 4 epochs" in cap and "wiping 5 commands" in cap

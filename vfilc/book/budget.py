@@ -1,9 +1,13 @@
 """What the learning chapter computes from its training-budget study
 (:mod:`vfilc.runs.budget`): the curve points, whether each curve rises, and the page's text.
 
-A curve *rises* when plain VFIL's real frequency grows with every command below the first
-command whose attempt failed (any kind: speed limit, grasp, no round trip, ...), over at
-least two such commands; what happens past that failure is drawn but not judged.
+The question is the paper's: how far up does a model trained on slow demonstrations follow
+its command?  So a curve is judged from the task's slowest demonstrated frequency upwards.
+It *rises* when plain VFIL's real frequency grows with every command from there up to the
+first command whose attempt failed (any kind: speed limit, grasp, no round trip, ...), over
+at least two such commands; what happens past that failure is drawn but not judged.  The
+failures below the slowest demonstration (VFIL's weak side, which the paper names) are
+listed on their own, never left out.
 """
 
 from __future__ import annotations
@@ -47,19 +51,24 @@ def budget_points(curves: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
 
 
 def budget_rises(points: pd.DataFrame) -> pd.DataFrame:
-    """Per task, condition and budget: ``first_failure`` (the lowest failed command, NaN if
-    none) and its ``failure_kind``, ``before`` (the commands below it), ``rises`` (see the
-    module's text), ``falls_at`` (the first command below the failure where f_res fell,
-    NaN if none), and ``peak`` with ``peak_at``: the fastest wipe, stir or shake of the
-    curve and its command."""
+    """Per task, condition and budget, from the task's slowest demonstration up (see the
+    module's text): ``first_failure`` (the lowest failed command there, NaN if none) and its
+    ``failure_kind``, ``before`` (the commands from the slowest demonstration up to it),
+    ``rises``, ``falls_at`` (the first of those commands where f_res fell, NaN if none),
+    ``peak`` with ``peak_at`` (the fastest motion of the curve and its command), and
+    ``below_band``: the failed commands below the slowest demonstration, with their kinds
+    ("" if none)."""
     rows = []
     for (task, cond, epochs), d in points.groupby(["task", "condition", "epochs"], sort=False):
+        low = min(check_task(task).demo_freqs)
         d = d.sort_values("f_cmd")
-        failed = d[d["failure"] != ""]
+        under = d[(d["f_cmd"] < low) & (d["failure"] != "")]
+        d_up = d[d["f_cmd"] >= low]
+        failed = d_up[d_up["failure"] != ""]
         first = float(failed["f_cmd"].min()) if len(failed) else math.inf
         kind = str(failed.iloc[0]["failure"]) if len(failed) else ""
-        below = d[d["f_cmd"] < first]
-        cmds, values = below["f_cmd"].to_list(), below["f_res"].to_list()
+        judged = d_up[d_up["f_cmd"] < first]
+        cmds, values = judged["f_cmd"].to_list(), judged["f_res"].to_list()
         pairs = zip(cmds[1:], values[:-1], values[1:], strict=True)
         falls = [c for c, a, b in pairs if b <= a]
         ok = d[d["failure"] == ""]
@@ -67,11 +76,12 @@ def budget_rises(points: pd.DataFrame) -> pd.DataFrame:
         rows.append({
             "task": task, "condition": cond, "epochs": int(epochs),
             "first_failure": first if math.isfinite(first) else math.nan,
-            "failure_kind": kind, "before": len(below),
-            "rises": len(below) >= 2 and not falls,
+            "failure_kind": kind, "before": len(judged),
+            "rises": len(judged) >= 2 and not falls,
             "falls_at": float(falls[0]) if falls else math.nan,
             "peak": float(best["f_res"]) if best is not None else math.nan,
             "peak_at": float(best["f_cmd"]) if best is not None else math.nan,
+            "below_band": ", ".join(f"{r.f_cmd:g} Hz {r.failure}" for r in under.itertuples()),
         })  # fmt: skip
     return pd.DataFrame(rows)
 
@@ -143,10 +153,17 @@ def budget_lines(rises: pd.DataFrame, losses: Mapping[str, pd.DataFrame]) -> str
             ]
             s = f"{len(up)} of {len(g)} after {epochs} epochs"
             parts.append(s + (f" ({'; '.join(down)})" if down else ""))
+        low = min(check_task(task).demo_freqs)
         text += (
-            ". Conditions on which plain VFIL's curve rises up to its first failure: "
-            + ", ".join(parts)
-            + "."
+            f". Conditions on which plain VFIL's curve rises from the slowest demonstration "
+            f"({low:g} Hz) up to its first failure: " + ", ".join(parts) + "."
+        )
+        under = [f"{x.condition} after {x.epochs} epochs: {x.below_band}"
+                 for x in r[r["below_band"] != ""].itertuples()]  # fmt: skip
+        text += (
+            f" Failures below {low:g} Hz: " + "; ".join(under) + "."
+            if under
+            else f" No attempt below {low:g} Hz failed."
         )
         last = r[r["epochs"] == r["epochs"].max()]
         peaks = "; ".join(
