@@ -177,10 +177,21 @@ def test_budget_rises_reads_each_curve_up_to_its_first_failure() -> None:
     assert "rises from the slowest demonstration (0.4 Hz) up to its first failure" in text
     assert "0 of 1 after 2 epochs (h10cm falls at 1 Hz), 2 of 2 after 4 epochs." in text
     assert "Failures below 0.4 Hz: h15cm after 4 epochs: 0.3 Hz no_round_trip_15s." in text
-    assert "h10cm 0.95 Hz at a 1 Hz command, first failure at 1.4 Hz (speed_limit)" in text
+    assert (
+        "The fastest motion of the 4-epoch model: h10cm 0.95 Hz at a 1 Hz command, first "
+        "failure from 0.4 Hz up at 1.4 Hz (speed_limit); h15cm 1.30 Hz at a 2 Hz command, no "
+        "failure from 0.4 Hz up." in text
+    )
     cap = budget_caption(points, {"wiping": 6})
-    assert "after 2 and 4 epochs" in cap and "wiping 5 commands" in cap
-    assert "wiping 6 per task" in cap
+    assert "after 2 and 4 epochs" in cap and "(5 commands per curve)" in cap
+    assert "operators no model saw (wiping 6)" in cap
+
+    # a curve that fails everywhere says so, not "fails first at"
+    dead = _table([(1, "h10cm", f, math.nan, "grasp_lost") for f in (0.3, 0.6, 1.0)])
+    r1 = budget_rises(budget_points({"wiping": dead}))
+    t1 = budget_lines(r1, {"wiping": losses["wiping"].iloc[:1]})
+    assert "0 of 1 after 1 epochs (h10cm fails at every command)" in t1
+    assert "model: h10cm fails at every command." in t1
 
 
 def test_budget_points_refuse_a_table_without_budgets() -> None:

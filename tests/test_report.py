@@ -275,13 +275,14 @@ def test_departures_list_wiping_failures_of_other_kinds_the_paper_did_not_see():
     text = departures("wiping", cmp, t)
     n = int((t.method == "vfilc").sum())
     assert (
-        f"failures of other kinds than `speed_limit` (a row the comparison table does not "
-        f"have): ours 4 of {n} attempts ({100 * 4 / n:.0f} %: grasp_lost 3, "
-        "no_round_trip_15s 1); the paper observed none." in text
+        "failures other than `speed_limit` ones, which the comparison table has no row for: "
+        f"ours 4 of {n} attempts, {100 * 4 / n:.0f} % (grasp_lost 3, no_round_trip_15s 1); "
+        "the paper observed none." in text
     )
-    assert "1 of the task's 1 rows are listed; below them, one count" in text
-    assert "other kinds" not in departures("wiping", cmp, _table(0.7).assign(f_cmd=1.4))
-    assert "other kinds" not in departures("shaking", cmp.assign(task="shaking"), t)
+    assert "1 of the task's 1 rows are listed; one more line, last, compares a count" in text
+    assert "VFILC's failed attempts at 1.4 Hz:" not in text  # counted once, in the list
+    assert "failures other than" not in departures("wiping", cmp, _table(0.7).assign(f_cmd=1.4))
+    assert "failures other than" not in departures("shaking", cmp.assign(task="shaking"), t)
 
 
 def test_findings_place_the_trained_commands_failures_by_gain_set_and_reference():
@@ -296,6 +297,7 @@ def test_findings_place_the_trained_commands_failures_by_gain_set_and_reference(
     assert (
         f"VFILC's 2 failed attempts at the trained 0.6 Hz, per gain set (failed of "
         f"attempted): basic 0 of {n_basic}; large_kd 2 of {len(kd)}. Their references ran "
-        "from 0.20 to 0.45 Hz; 1 of 2 lay below the slowest demonstration (0.4 Hz)." in text
+        "from 0.20 to 0.45 Hz; 1 of the 2 that ran a reference lay below the slowest "
+        "demonstration (0.4 Hz)." in text
     )
     assert "at the trained" not in findings("wiping", _table(0.7).assign(f_cmd=0.6))

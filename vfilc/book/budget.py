@@ -57,7 +57,7 @@ def budget_rises(points: pd.DataFrame) -> pd.DataFrame:
     ``rises``, ``falls_at`` (the first of those commands where f_res fell, NaN if none),
     ``peak`` with ``peak_at`` (the fastest motion of the curve and its command), and
     ``below_band``: the failed commands below the slowest demonstration, with their kinds
-    ("" if none)."""
+    ("" if none); ``succeeded`` of ``commands``: the curve's successful attempts."""
     rows = []
     for (task, cond, epochs), d in points.groupby(["task", "condition", "epochs"], sort=False):
         low = min(check_task(task).demo_freqs)
@@ -82,6 +82,7 @@ def budget_rises(points: pd.DataFrame) -> pd.DataFrame:
             "peak": float(best["f_res"]) if best is not None else math.nan,
             "peak_at": float(best["f_cmd"]) if best is not None else math.nan,
             "below_band": ", ".join(f"{r.f_cmd:g} Hz {r.failure}" for r in under.itertuples()),
+            "succeeded": len(ok), "commands": len(d),
         })  # fmt: skip
     return pd.DataFrame(rows)
 
@@ -91,25 +92,35 @@ def _epochs_list(values) -> str:
     return ", ".join(str(v) for v in e[:-1]) + f" and {e[-1]}" if len(e) > 1 else str(e[0])
 
 
+def _per_task(counts: Mapping[str, int], what: str) -> str:
+    """'5 commands per curve' where every task has the same count, else 'wiping 12, ...'."""
+    if len(set(counts.values())) == 1:
+        return f"{next(iter(counts.values()))} {what}"
+    return ", ".join(f"{t} {n}" for t, n in counts.items()) + f" {what}"
+
+
 def budget_caption(points: pd.DataFrame, held_out: Mapping[str, int]) -> str:
     """The study figure's caption, from what it draws: the budgets, the commands per
     curve and the held-out demonstrations behind each task's held-out loss
     (``held_out``: task -> count)."""
-    n_cmd = ", ".join(f"{t} {d.f_cmd.nunique()}" for t, d in points.groupby("task", sort=False))
+    n_cmd = {t: int(d.f_cmd.nunique()) for t, d in points.groupby("task", sort=False)}
     held = ", ".join(f"{t} {n}" for t, n in held_out.items())
     return (
         f"The training budget: the models after {_epochs_list(points['epochs'])} epochs of "
-        "each task's training (the last is the model every later chapter runs). Top row: the "
-        "loss per epoch while training (lines, with the training's input and label noise) "
-        "and, at each budget, the next-step loss without noise on whole demonstrations "
-        f"(filled markers: held-out demonstrations of operators no model saw, {held} per "
-        "task; hollow: the training demonstrations), for the VFIL model and the chosen "
-        "non-VFIL baseline. Other rows: plain VFIL (one autonomous iteration, label = command, "
-        "no ILC) of each budget's VFIL model, real frequency against the command on each "
-        f"condition ({n_cmd} commands per curve), one attempt per point with the same seed "
-        "at every budget; a cross on the axis is a failed attempt, the grey band the "
-        "demonstrated frequencies, the dotted line $f^{res} = f^{cmd}$. There is no "
-        "counterpart in the paper."
+        "each task's training (the last is the model every later chapter runs). Top row: "
+        "the loss of every epoch while "
+        "training (thin lines, with the training's input and label noise) and, at each "
+        "budget (markers joined by lines), the next-step loss without noise on each "
+        "demonstration at its first resampling offset (shaking's first 100 s): filled, on "
+        f"held-out demonstrations of operators no model saw ({held}); hollow, on the "
+        "training demonstrations; blue the VFIL model, grey the chosen non-VFIL baseline. "
+        "Other rows: plain VFIL (one autonomous iteration, label = command, no ILC) of each "
+        "budget's VFIL model, real frequency against the command on each condition "
+        f"({_per_task(n_cmd, 'commands per curve')}), one line per budget from light "
+        "(fewest epochs) to dark (most), one attempt per point with the same "
+        "seed at every budget; a line joins successive successful commands only, a cross at "
+        "0 Hz is a failed attempt, the grey band the demonstrated frequencies, the dotted "
+        "line $f^{res} = f^{cmd}$. There is no counterpart in the paper."
     )
 
 
@@ -143,20 +154,21 @@ def budget_lines(rises: pd.DataFrame, losses: Mapping[str, pd.DataFrame]) -> str
         parts = []
         for epochs, g in r.groupby("epochs"):
             up = g[g["rises"]]
-            down = [
-                f"{x.condition} falls at {x.falls_at:g} Hz"
-                if x.falls_at == x.falls_at
-                else f"{x.condition} fails first at {x.first_failure:g} Hz ({x.failure_kind})"
-                if x.before < 2
-                else f"{x.condition}"
-                for x in g[~g["rises"]].itertuples()
-            ]
+            down = []
+            for x in g[~g["rises"]].itertuples():
+                if x.succeeded == 0:
+                    down.append(f"{x.condition} fails at every command")
+                elif x.falls_at == x.falls_at:
+                    down.append(f"{x.condition} falls at {x.falls_at:g} Hz")
+                else:
+                    down.append(f"{x.condition} fails first at {x.first_failure:g} Hz, "
+                                f"{x.failure_kind}")  # fmt: skip
             s = f"{len(up)} of {len(g)} after {epochs} epochs"
             parts.append(s + (f" ({'; '.join(down)})" if down else ""))
         low = min(check_task(task).demo_freqs)
         text += (
             f". Conditions on which plain VFIL's curve rises from the slowest demonstration "
-            f"({low:g} Hz) up to its first failure: " + ", ".join(parts) + "."
+            f"({low:g} Hz) up to its first failure (or the grid's end): " + ", ".join(parts) + "."
         )
         under = [f"{x.condition} after {x.epochs} epochs: {x.below_band}"
                  for x in r[r["below_band"] != ""].itertuples()]  # fmt: skip
@@ -167,14 +179,20 @@ def budget_lines(rises: pd.DataFrame, losses: Mapping[str, pd.DataFrame]) -> str
         )
         last = r[r["epochs"] == r["epochs"].max()]
         peaks = "; ".join(
-            f"{x.condition} {x.peak:.2f} Hz at a {x.peak_at:g} Hz command"
-            + (
-                f", first failure at {x.first_failure:g} Hz ({x.failure_kind})"
-                if x.first_failure == x.first_failure
-                else ", no failure on the grid"
+            (
+                f"{x.condition} fails at every command"
+                if x.succeeded == 0
+                else f"{x.condition} {x.peak:.2f} Hz at a {x.peak_at:g} Hz command"
+                + (
+                    f", first failure from {low:g} Hz up at {x.first_failure:g} Hz "
+                    f"({x.failure_kind})"
+                    if x.first_failure == x.first_failure
+                    else f", no failure from {low:g} Hz up"
+                )
             )
             for x in last.itertuples()
         )
-        text += f" Its fastest motion at {int(last['epochs'].iloc[0])} epochs: {peaks}."
+        n_last = int(last["epochs"].iloc[0])
+        text += f" The fastest motion of the {n_last}-epoch model: {peaks}."
         lines.append(text)
     return "\n".join(lines)

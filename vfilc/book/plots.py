@@ -14,7 +14,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
-from matplotlib.ticker import NullFormatter
 
 __all__ = [
     "COLORS",
@@ -452,12 +451,13 @@ def plot_budget_losses(
     for method, losses in epoch_losses.items():
         c = COLORS[method]
         name = "VFIL" if method == "vfilc" else "non-VFIL"
-        ax.semilogy(losses["epoch"], losses["loss"], color=c, lw=1, label=f"{name}, training")
+        ax.semilogy(losses["epoch"], losses["loss"], color=c, lw=1,
+                    label=f"{name}, loss per epoch")  # fmt: skip
         b = budget_losses[method]
-        ax.semilogy(b["epochs"], b["held_out"], "o-", color=c, ms=5, label=f"{name}, held out")
+        ax.semilogy(b["epochs"], b["held_out"], "o-", color=c, ms=5,
+                    label=f"{name}, held-out demos")  # fmt: skip
         ax.semilogy(b["epochs"], b["training"], "o--", color=c, ms=5, mfc="none", lw=0.8,
-                    label=f"{name}, trained demos")  # fmt: skip
-    ax.yaxis.set_minor_formatter(NullFormatter())  # decades only: the panels stay legible
+                    label=f"{name}, training demos")  # fmt: skip
     ax.set_xlabel("epoch")
     ax.set_ylabel("loss (standardised MSE)")
     if title:
@@ -473,8 +473,9 @@ def plot_budget_curves(
     title: str | None = None,
 ) -> Axes:
     """Plain VFIL's real frequency against the command, one line per budget
-    (:func:`vfilc.book.budget.budget_points` of one task and condition); a failed attempt is
-    a cross at 0 Hz, in its budget's colour."""
+    (:func:`vfilc.book.budget.budget_points` of one task and condition), broken where an
+    attempt failed; a failed attempt is a cross at 0 Hz in its budget's colour, the budgets'
+    crosses side by side."""
     lo, hi = float(points["f_cmd"].min()), float(points["f_cmd"].max())
     ax.plot([lo, hi], [lo, hi], color="0.6", ls=":", lw=1, label="$f^{res} = f^{cmd}$")
     if band is not None:
@@ -483,10 +484,11 @@ def plot_budget_curves(
     for k, (epochs, d) in enumerate(points.groupby("epochs")):
         d = d.sort_values("f_cmd")
         c = colors[int(epochs)]
-        ok = d[d["failure"] == ""]
-        ax.plot(ok["f_cmd"], ok["f_res"], "o-", color=c, ms=4, lw=1.2, label=f"{epochs} epochs")
+        # a failed command is NaN: the line breaks there instead of bridging it
+        f_res = d["f_res"].where(d["failure"] == "")
+        ax.plot(d["f_cmd"], f_res, "o-", color=c, ms=4, lw=1.2, label=f"{epochs} epochs")
         bad = d[d["failure"] != ""]
-        shift = (k - (len(colors) - 1) / 2) * 0.008 * (hi - lo)
+        shift = (k - (len(colors) - 1) / 2) * 0.022 * (hi - lo)
         ax.plot(bad["f_cmd"] + shift, np.zeros(len(bad)), "x", color=c, ms=6, mew=1.5)
     top = max(hi, float(points["f_res"].max(skipna=True)) if points["f_res"].notna().any() else hi)
     ax.set_ylim(-0.05 * top, 1.05 * top)  # the crosses at 0 whole, below the curves

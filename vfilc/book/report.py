@@ -345,7 +345,8 @@ def _trained_failures(task: str, vf: pd.DataFrame) -> str:
         below = int((refs < slowest).sum())
         text += (
             f" Their references ran from {refs.min():.2f} to {refs.max():.2f} Hz; {below} of "
-            f"{len(refs)} lay below the slowest demonstration ({slowest:g} Hz)."
+            f"the {len(refs)} that ran a reference lay below the slowest demonstration "
+            f"({slowest:g} Hz)."
         )
     return text
 
@@ -457,18 +458,20 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
         f"{len(out)} of the task's {len(rows)} rows are listed{within if rest else ''}"
     )
     f_hi = max(spec.trial_freqs)
+    listed_other = False
     if spec.name in NO_OTHER_FAILURES:
         kind = NO_OTHER_FAILURES[spec.name]
         at = table[(table.method == "vfilc") & np.isclose(table.f_cmd, f_hi)]
         other = at[~at.success.astype(bool) & (at.failure.astype(str) != kind)]
         if len(other):
             out.append(
-                f"* VFILC at {f_hi:g} Hz, failures of other kinds than `{kind}` (a row the "
-                f"comparison table does not have): ours {len(other)} of {len(at)} attempts "
-                f"({100 * len(other) / len(at):.0f} %: {fmt_failures(other.failure)}); the "
+                f"* VFILC at {f_hi:g} Hz, failures other than `{kind}` ones, which the "
+                f"comparison table has no row for: ours {len(other)} of {len(at)} attempts, "
+                f"{100 * len(other) / len(at):.0f} % ({fmt_failures(other.failure)}); the "
                 "paper observed none."
             )
-            text += "; below them, one count the paper states in words"
+            listed_other = True
+            text += "; one more line, last, compares a count the paper gives only in words"
     text += ".\n\n" + ("\n".join(out) if out else "* nowhere.")
     vf = table[(table.method == "vfilc") & np.isclose(table.f_cmd, f_hi)]
     ok = vf[vf.success.astype(bool)]
@@ -543,7 +546,7 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
             "started, so no error against it can be computed there."
         )
     failed = vf[~vf.success.astype(bool)]
-    if len(failed):
+    if len(failed) and not listed_other:  # else the list above has counted them by kind
         why.append(
             f"VFILC's failed attempts at {f_hi:g} Hz: {fmt_failures(failed.failure)} "
             f"(of {len(vf)}); `{REFERENCE_FAILURE}` counts an iteration that was not run, "
