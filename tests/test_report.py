@@ -276,8 +276,8 @@ def test_departures_list_wiping_failures_of_other_kinds_the_paper_did_not_see():
     n = int((t.method == "vfilc").sum())
     assert (
         "failures other than `speed_limit` ones, which the comparison table has no row for: "
-        f"ours 4 of {n} attempts, {100 * 4 / n:.0f} % (grasp_lost 3, no_round_trip_15s 1); "
-        "the paper observed none." in text
+        f"the paper observed none; ours 4 of {n} attempts, {100 * 4 / n:.0f} % (by kind: "
+        "grasp_lost 3, no_round_trip_15s 1)." in text
     )
     assert "1 of the task's 1 rows are listed; one more line, last, compares a count" in text
     assert "VFILC's failed attempts at 1.4 Hz:" not in text  # counted once, in the list

@@ -466,9 +466,9 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
         if len(other):
             out.append(
                 f"* VFILC at {f_hi:g} Hz, failures other than `{kind}` ones, which the "
-                f"comparison table has no row for: ours {len(other)} of {len(at)} attempts, "
-                f"{100 * len(other) / len(at):.0f} % ({fmt_failures(other.failure)}); the "
-                "paper observed none."
+                f"comparison table has no row for: the paper observed none; ours "
+                f"{len(other)} of {len(at)} attempts, {100 * len(other) / len(at):.0f} % "
+                f"(by kind: {fmt_failures(other.failure)})."
             )
             listed_other = True
             text += "; one more line, last, compares a count the paper gives only in words"
