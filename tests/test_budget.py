@@ -10,7 +10,14 @@ import pandas as pd
 import pytest
 import torch
 
-from vfilc.book.budget import budget_caption, budget_lines, budget_points, budget_rises
+from vfilc.book.budget import (
+    budget_caption,
+    budget_lines,
+    budget_points,
+    budget_rises,
+    trainings_caption,
+    trainings_lines,
+)
 from vfilc.core.config import (
     EXTRAPOLATION_GRIDS,
     HELD_OUT_SEED0,
@@ -61,21 +68,25 @@ def test_held_out_plan_is_one_per_setting_by_operators_no_training_demo_has() ->
     assert demos.held_out_dir("/x").as_posix() == "/x/held_out"
 
 
-def _save(path, seed: int, epochs_run: int) -> None:
+def _save(path, seed: int, epochs_run: int, training_seed: int | None = 0) -> None:
     torch.manual_seed(seed)
     net = VFILCNet(hidden=8, num_layers=1)
     rng = np.random.default_rng(seed)
     in_norm = Normalizer().fit(rng.normal(size=(50, 22)))
     out_norm = Normalizer().fit(rng.normal(size=(50, 42)))
-    save_model(path, net, in_norm, out_norm, {"epochs_run": epochs_run})
+    meta = {"epochs_run": epochs_run}
+    if training_seed is not None:
+        meta["schedule_seed"] = training_seed
+    save_model(path, net, in_norm, out_norm, meta)
 
 
-def _model_with_snapshots(tmp_path, kept=(1, 2, 3), epochs_run=4):
+def _model_with_snapshots(tmp_path, kept=(1, 2, 3), epochs_run=4, training_seed=0):
+    tmp_path.mkdir(exist_ok=True)
     weights = tmp_path / "model.pt"
-    _save(weights, 0, epochs_run)
+    _save(weights, 0, epochs_run, training_seed)
     (tmp_path / SNAPSHOTS).mkdir()
     for e in kept:
-        _save(tmp_path / SNAPSHOTS / f"e{e}.pt", e, e)
+        _save(tmp_path / SNAPSHOTS / f"e{e}.pt", e, e, training_seed)
     return weights
 
 
@@ -135,10 +146,38 @@ def test_budget_specs_run_every_budget_at_every_point_with_one_seed(tmp_path) ->
         budget_losses("wiping", "lstm", weights)
 
 
-def _table(rows) -> pd.DataFrame:
+def test_budget_specs_meet_every_training_with_the_same_seeds(tmp_path) -> None:
+    first = _model_with_snapshots(tmp_path / "t0", training_seed=0)
+    second = _model_with_snapshots(tmp_path / "t1", training_seed=1)
+    one = budget_specs("wiping", "ci", first)
+    both = budget_specs("wiping", "ci", [first, second])
+    assert len(both) == 2 * len(one)
+    by_point: dict = {}
+    for s in both:
+        by_point.setdefault((s.condition, s.f_cmd), []).append(s)
+    for group in by_point.values():
+        assert len({s.seed for s in group}) == 1  # trainings and budgets meet one seed
+        assert len({s.model_path for s in group}) == 8
+    assert {s.seed for s in one} == {s.seed for s in both}
+    with pytest.raises(ConfigError, match="one model twice"):
+        budget_specs("wiping", "ci", [first, first])
+    with pytest.raises(ConfigError, match="at least one"):
+        budget_specs("wiping", "ci", [])
+    same = _model_with_snapshots(tmp_path / "t0b", training_seed=0)
+    with pytest.raises(ConfigError, match=r"different seeds, got seeds \[0, 0\]"):
+        budget_specs("wiping", "ci", [first, same])
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    _save(bare / "model.pt", 0, 4, training_seed=None)
+    with pytest.raises(ConfigError, match="records no training seed"):
+        budget_specs("wiping", "ci", bare / "model.pt")
+
+
+def _table(rows, training_seed: int = 0) -> pd.DataFrame:
     cols = ["epochs", "condition", "f_cmd", "f_res", "failure"]
     d = pd.DataFrame(rows, columns=cols)
-    return d.assign(iteration=1, attempt=0, success=d["failure"] == "")
+    return d.assign(iteration=1, attempt=0, success=d["failure"] == "",
+                    training_seed=training_seed)  # fmt: skip
 
 
 def test_budget_rises_reads_each_curve_up_to_its_first_failure() -> None:
@@ -169,9 +208,11 @@ def test_budget_rises_reads_each_curve_up_to_its_first_failure() -> None:
     assert c.rises and c.before == 4 and math.isnan(c.first_failure)
     assert c.below_band == "0.3 Hz no_round_trip_15s"
 
-    losses = {"wiping": pd.DataFrame({"epochs": [2, 4], "held_out": [0.02, 0.015],
+    losses = {"wiping": pd.DataFrame({"training_seed": 0, "epochs": [2, 4],
+                                      "held_out": [0.02, 0.015],
                                       "training": [0.01, 0.008]})}  # fmt: skip
     text = budget_lines(budget_rises(points), losses)
+    assert text.startswith("- **wiping, training seed 0 (the model the chapters run)**: ")
     assert "0.0200 after 2 epochs to 0.0150 after 4" in text
     assert "it fell by 25 % (on the training demonstrations it fell by 20 %)" in text
     assert "rises from the slowest demonstration (0.4 Hz) up to its first failure" in text
@@ -199,3 +240,46 @@ def test_budget_points_refuse_a_table_without_budgets() -> None:
         budget_points({"wiping": pd.DataFrame({"f_cmd": [1.0]})})
     with pytest.raises(ConfigError, match="unknown task|task"):
         budget_points({"sweeping": _table([(1, "h10cm", 1.0, 1.0, "")])})
+
+
+def test_trainings_lines_compare_the_trainings_at_the_largest_budget() -> None:
+    nan = math.nan
+    seed0 = _table([
+        (4, "h10cm", 0.6, 0.6, ""), (4, "h10cm", 1.0, 0.9, ""), (4, "h10cm", 1.4, 1.1, ""),
+        (4, "h15cm", 0.6, 0.6, ""), (4, "h15cm", 1.0, 0.9, ""),
+        (4, "h15cm", 1.4, nan, "speed_limit"),
+        (2, "h10cm", 0.6, 0.6, ""), (2, "h10cm", 1.0, 0.5, ""), (2, "h10cm", 1.4, 0.4, ""),
+    ], training_seed=0)  # fmt: skip
+    seed1 = _table([
+        (4, "h10cm", 0.6, 0.6, ""), (4, "h10cm", 1.0, 0.7, ""), (4, "h10cm", 1.4, 0.65, ""),
+        (4, "h15cm", 0.6, 0.62, ""), (4, "h15cm", 1.0, 0.95, ""), (4, "h15cm", 1.4, 1.2, ""),
+    ], training_seed=1)  # fmt: skip
+    points = budget_points({"wiping": pd.concat([seed0, seed1])})
+    rises = budget_rises(points)
+    assert set(rises["training_seed"]) == {0, 1}
+    text = trainings_lines(rises)
+    # only the largest budget (4 epochs) is compared
+    assert text.startswith("- **wiping** after 4 epochs, training seeds 0, 1: ")
+    assert (
+        "h10cm: seed 0 rises, 1.10 Hz at a 1.4 Hz command, no failure from 0.4 Hz up; "
+        "seed 1 does not rise (h10cm falls at 1.4 Hz), 0.70 Hz at a 1 Hz command, no failure "
+        "from 0.4 Hz up." in text
+    )
+    assert (
+        "h15cm: seed 0 rises, 0.90 Hz at a 1 Hz command, first failure from 0.4 Hz up at "
+        "1.4 Hz (speed_limit); seed 1 rises, 1.20 Hz at a 1.4 Hz command" in text
+    )
+    assert text.endswith("On 1 of 2 conditions every training's curve does the same (rises, "
+                         "or does not) at the largest budget.")  # fmt: skip
+    losses = {"wiping": pd.DataFrame({"training_seed": [0, 0, 1], "epochs": [2, 4, 4],
+                                      "held_out": [0.02, 0.015, 0.03],
+                                      "training": [0.01, 0.008, 0.009]})}  # fmt: skip
+    lines = budget_lines(rises, losses).split("\n")
+    assert len(lines) == 2
+    assert lines[1].startswith("- **wiping, training seed 1**: the VFIL model's held-out loss "
+                               "went from 0.0300 after 4 epochs to 0.0300 after 4.")  # fmt: skip
+    cap = trainings_caption(points[points.epochs == 4])
+    assert "2 trainings" in cap and "seeds 0 and 1; seed 0 is the model" in cap
+    assert "after all its epochs (4)" in cap
+    with pytest.raises(ConfigError, match="one training"):
+        trainings_lines(rises[rises.training_seed == 0])

@@ -279,6 +279,51 @@ def test_train_all_estimates_then_says_what_it_reused(tmp_path, monkeypatch, cap
     assert again.summary() == "all 3 models reused from cache"
 
 
+@pytest.mark.slow
+def test_train_seeds_trains_other_seeds_beside_the_profiles_own_model(tmp_path, monkeypatch):
+    monkeypatch.setattr(learning, "DATA_DIR", tmp_path)
+    write_demos(tmp_path, "shaking", [0.8, 1.2])
+    tiny = dataclasses.replace(
+        PROFILES["ci"], name="tiny", epochs=2, window_s=2.0, num_layers=1, plateau_stop=False
+    )
+    monkeypatch.setitem(PROFILES, "tiny", tiny)
+    own = learning.train_all("tiny", tasks=("shaking",), progress=False)
+    both = learning.train_seeds("tiny", (0, 1), tasks=("shaking",), progress=False)
+    # seed 0 is the profile's own seed: its model is the one train_all made, reused
+    assert both[("shaking", 0)] == own[("shaking", "vfilc", 0.5)]
+    assert both.reused == {("shaking", 0)} and both.trained == {("shaking", 1)}
+    from vfilc.learning.model import load_model
+
+    m0, m1 = (load_model(both[("shaking", s)]) for s in (0, 1))
+    assert (m0[3]["schedule_seed"], m1[3]["schedule_seed"]) == (0, 1)
+    # the same schedule otherwise, and other weights
+    drop = {"schedule_seed"}
+    assert {k: v for k, v in m0[3].items() if k not in drop} == {
+        k: v for k, v in m1[3].items() if k not in drop
+    }
+    w0, w1 = (m[0].state_dict() for m in (m0, m1))
+    assert any(not np.array_equal(w0[k].numpy(), w1[k].numpy()) for k in w0)
+    # its snapshots are kept too, for the budget study
+    assert len(learning.model_snapshots(both[("shaking", 1)])) == 2
+    assert learning.schedule_for("tiny", seed=1) == dataclasses.replace(
+        learning.schedule_for("tiny"), seed=1
+    )
+
+
+@pytest.mark.parametrize(
+    ("seeds", "match"),
+    [((), "non-empty"), ("01", "non-empty"), ((1, 1), "differ"), ((0, -1), "training seed"),
+     ((0, 1.5), "training seed")],
+)  # fmt: skip
+def test_train_seeds_refuses_bad_seeds_before_training(seeds, match, tmp_path, monkeypatch):
+    monkeypatch.setattr(learning, "DATA_DIR", tmp_path)
+    with pytest.raises(ConfigError, match=match):
+        learning.train_seeds("ci", seeds, tasks=("shaking",), progress=False)
+    assert not (tmp_path / "models").exists()
+    with pytest.raises(ConfigError, match="training seed"):
+        learning.schedule_for("ci", seed=-2)
+
+
 def test_schedule_of_the_full_profile():
     sched = learning.schedule_for("full")
     assert (sched.epochs, sched.window, sched.num_layers) == (PROFILES["full"].epochs, 300, 2)

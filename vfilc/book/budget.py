@@ -8,6 +8,10 @@ first command whose attempt failed (any kind: speed limit, grasp, no round trip,
 at least two such commands; what happens past that failure is drawn but not judged.  The
 failures below the slowest demonstration (VFIL's weak side, which the paper names) are
 listed on their own, never left out.
+
+The study measures more than one training of each model (``config.BUDGET_TRAININGS``): every
+table here carries a ``training_seed``, the first seed being the profile's own model, the one
+every later chapter runs.
 """
 
 from __future__ import annotations
@@ -17,21 +21,30 @@ from collections.abc import Mapping
 
 import pandas as pd
 
-from vfilc.core.config import ConfigError, check_task
+from vfilc.core.config import BUDGET_TRAININGS, ConfigError, check_task
 
-__all__ = ["budget_points", "budget_rises", "budget_caption", "budget_lines"]
+__all__ = [
+    "budget_points",
+    "budget_rises",
+    "budget_caption",
+    "budget_lines",
+    "trainings_caption",
+    "trainings_lines",
+]
 
-_POINT_COLUMNS = ["task", "condition", "epochs", "f_cmd", "f_res", "failure"]
+_POINT_COLUMNS = ["task", "condition", "training_seed", "epochs", "f_cmd", "f_res", "failure"]
 
 
 def budget_points(curves: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
-    """One row per task, condition, budget and command: ``f_res`` of its one attempt, or
+    """One row per task, condition, training, budget and command: ``f_res`` of its one
+    attempt, or
     NaN and its ``failure`` ("" where it succeeded).  ``curves`` maps a task to
     :func:`vfilc.runs.budget.run_budget_curves`' table."""
     rows = []
     for task, table in curves.items():
         check_task(task)
-        missing = {"epochs", "condition", "f_cmd", "f_res", "failure", "iteration"} - set(table)
+        missing = {"epochs", "training_seed", "condition", "f_cmd", "f_res", "failure",
+                   "iteration"} - set(table)  # fmt: skip
         if missing:
             raise ConfigError(f"{task}: the budget table lacks {sorted(missing)}")
         first = table[table["iteration"] == 1]
@@ -45,13 +58,13 @@ def budget_points(curves: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
     out = pd.concat(rows, ignore_index=True)  # tasks in the given order, each sorted
     order = {t: k for k, t in enumerate(curves)}
     out = out.assign(_k=out["task"].map(order))
-    return out.sort_values(["_k", "condition", "epochs", "f_cmd"], ignore_index=True).drop(
-        columns="_k"
-    )
+    keys = ["_k", "condition", "training_seed", "epochs", "f_cmd"]
+    return out.sort_values(keys, ignore_index=True).drop(columns="_k")
 
 
 def budget_rises(points: pd.DataFrame) -> pd.DataFrame:
-    """Per task, condition and budget, from the task's slowest demonstration up (see the
+    """Per task, condition, training and budget, from the task's slowest demonstration up (see
+    the
     module's text): ``first_failure`` (the lowest failed command there, NaN if none) and its
     ``failure_kind``, ``before`` (the commands from the slowest demonstration up to it),
     ``rises``, ``falls_at`` (the first of those commands where f_res fell, NaN if none),
@@ -59,7 +72,8 @@ def budget_rises(points: pd.DataFrame) -> pd.DataFrame:
     ``below_band``: the failed commands below the slowest demonstration, with their kinds
     ("" if none); ``succeeded`` of ``commands``: the curve's successful attempts."""
     rows = []
-    for (task, cond, epochs), d in points.groupby(["task", "condition", "epochs"], sort=False):
+    groups = points.groupby(["task", "condition", "training_seed", "epochs"], sort=False)
+    for (task, cond, tseed, epochs), d in groups:
         low = min(check_task(task).demo_freqs)
         d = d.sort_values("f_cmd")
         under = d[(d["f_cmd"] < low) & (d["failure"] != "")]
@@ -74,7 +88,7 @@ def budget_rises(points: pd.DataFrame) -> pd.DataFrame:
         ok = d[d["failure"] == ""]
         best = ok.loc[ok["f_res"].idxmax()] if len(ok) else None
         rows.append({
-            "task": task, "condition": cond, "epochs": int(epochs),
+            "task": task, "condition": cond, "training_seed": int(tseed), "epochs": int(epochs),
             "first_failure": first if math.isfinite(first) else math.nan,
             "failure_kind": kind, "before": len(judged),
             "rises": len(judged) >= 2 and not falls,
@@ -132,67 +146,137 @@ def _change(a: float, b: float) -> str:
     return f"fell by {p:.0f} %" if p > 0 else f"rose by {-p:.0f} %"
 
 
-def budget_lines(rises: pd.DataFrame, losses: Mapping[str, pd.DataFrame]) -> str:
-    """What the study shows, computed: per task, the held-out loss from the first to the last
-    budget and between the last two, and at every budget on how many conditions the curve
-    rises to its first failure (and where the others fall or fail)."""
+def _not_rising(x) -> str:
+    """Why the curve of one ``budget_rises`` row does not rise."""
+    if x.succeeded == 0:
+        return f"{x.condition} fails at every command"
+    if x.falls_at == x.falls_at:
+        return f"{x.condition} falls at {x.falls_at:g} Hz"
+    return f"{x.condition} fails first at {x.first_failure:g} Hz, {x.failure_kind}"
+
+
+def _fastest(x, low: float) -> str:
+    """The fastest motion of one ``budget_rises`` row and its first failure."""
+    if x.succeeded == 0:
+        return f"{x.condition} fails at every command"
+    return f"{x.condition} {x.peak:.2f} Hz at a {x.peak_at:g} Hz command" + (
+        f", first failure from {low:g} Hz up at {x.first_failure:g} Hz ({x.failure_kind})"
+        if x.first_failure == x.first_failure
+        else f", no failure from {low:g} Hz up"
+    )
+
+
+def _training_line(task: str, r: pd.DataFrame, lo: pd.DataFrame, head: str) -> str:
+    """One training's line of :func:`budget_lines`."""
+    lo = lo.sort_values("epochs")
+    e = lo["epochs"].to_list()
+    h = lo["held_out"].to_list()
+    t = lo["training"].to_list()
+    if not e:
+        raise ConfigError(f"{head}: no held-out loss to report")
+    text = (
+        f"- **{head}**: the VFIL model's held-out loss went from {h[0]:.4f} after {e[0]} "
+        f"epochs to {h[-1]:.4f} after {e[-1]}"
+    )
+    if len(e) > 1:
+        text += (
+            f"; over the last {e[-1] - e[-2]} epochs it {_change(h[-2], h[-1])} "
+            f"(on the training demonstrations it {_change(t[-2], t[-1])})"
+        )
+    parts = []
+    for epochs, g in r.groupby("epochs"):
+        down = [_not_rising(x) for x in g[~g["rises"]].itertuples()]
+        s = f"{int(g['rises'].sum())} of {len(g)} after {epochs} epochs"
+        parts.append(s + (f" ({'; '.join(down)})" if down else ""))
+    low = min(check_task(task).demo_freqs)
+    text += (
+        f". Conditions on which plain VFIL's curve rises from the slowest demonstration "
+        f"({low:g} Hz) up to its first failure (or the grid's end): " + ", ".join(parts) + "."
+    )
+    under = [f"{x.condition} after {x.epochs} epochs: {x.below_band}"
+             for x in r[r["below_band"] != ""].itertuples()]  # fmt: skip
+    text += (
+        f" Failures below {low:g} Hz: " + "; ".join(under) + "."
+        if under
+        else f" No attempt below {low:g} Hz failed."
+    )
+    last = r[r["epochs"] == r["epochs"].max()]
+    peaks = "; ".join(_fastest(x, low) for x in last.itertuples())
+    n_last = int(last["epochs"].iloc[0])
+    return text + f" The fastest motion of the {n_last}-epoch model: {peaks}."
+
+
+def budget_lines(
+    rises: pd.DataFrame, losses: Mapping[str, pd.DataFrame], own: int = BUDGET_TRAININGS[0]
+) -> str:
+    """What the study shows, computed: per task and training, the held-out loss from the
+    first to the last budget and between the last two, and at every budget on how many
+    conditions the curve rises to its first failure (and where the others fall or fail).
+    ``losses`` maps a task to :func:`vfilc.runs.budget.budget_losses`' VFIL table; ``own``
+    is the training seed of the model the later chapters run."""
     lines = []
-    for task, r in rises.groupby("task", sort=False):
-        lo = losses[task].sort_values("epochs")
-        e = lo["epochs"].to_list()
-        h = lo["held_out"].to_list()
-        t = lo["training"].to_list()
-        text = (
-            f"- **{task}**: the VFIL model's held-out loss went from {h[0]:.4f} after {e[0]} "
-            f"epochs to {h[-1]:.4f} after {e[-1]}"
-        )
-        if len(e) > 1:
-            text += (
-                f"; over the last {e[-1] - e[-2]} epochs it {_change(h[-2], h[-1])} "
-                f"(on the training demonstrations it {_change(t[-2], t[-1])})"
+    for task, r_task in rises.groupby("task", sort=False):
+        lo_task = losses[task]
+        for tseed, r in r_task.groupby("training_seed"):
+            head = f"{task}, training seed {tseed}" + (
+                " (the model the chapters run)" if tseed == own else ""
             )
-        parts = []
-        for epochs, g in r.groupby("epochs"):
-            up = g[g["rises"]]
-            down = []
-            for x in g[~g["rises"]].itertuples():
-                if x.succeeded == 0:
-                    down.append(f"{x.condition} fails at every command")
-                elif x.falls_at == x.falls_at:
-                    down.append(f"{x.condition} falls at {x.falls_at:g} Hz")
-                else:
-                    down.append(f"{x.condition} fails first at {x.first_failure:g} Hz, "
-                                f"{x.failure_kind}")  # fmt: skip
-            s = f"{len(up)} of {len(g)} after {epochs} epochs"
-            parts.append(s + (f" ({'; '.join(down)})" if down else ""))
-        low = min(check_task(task).demo_freqs)
-        text += (
-            f". Conditions on which plain VFIL's curve rises from the slowest demonstration "
-            f"({low:g} Hz) up to its first failure (or the grid's end): " + ", ".join(parts) + "."
-        )
-        under = [f"{x.condition} after {x.epochs} epochs: {x.below_band}"
-                 for x in r[r["below_band"] != ""].itertuples()]  # fmt: skip
-        text += (
-            f" Failures below {low:g} Hz: " + "; ".join(under) + "."
-            if under
-            else f" No attempt below {low:g} Hz failed."
-        )
-        last = r[r["epochs"] == r["epochs"].max()]
-        peaks = "; ".join(
-            (
-                f"{x.condition} fails at every command"
-                if x.succeeded == 0
-                else f"{x.condition} {x.peak:.2f} Hz at a {x.peak_at:g} Hz command"
-                + (
-                    f", first failure from {low:g} Hz up at {x.first_failure:g} Hz "
-                    f"({x.failure_kind})"
-                    if x.first_failure == x.first_failure
-                    else f", no failure from {low:g} Hz up"
-                )
-            )
-            for x in last.itertuples()
-        )
-        n_last = int(last["epochs"].iloc[0])
-        text += f" The fastest motion of the {n_last}-epoch model: {peaks}."
-        lines.append(text)
+            lo = lo_task[lo_task["training_seed"] == tseed]
+            lines.append(_training_line(str(task), r, lo, head))
     return "\n".join(lines)
+
+
+def trainings_lines(rises: pd.DataFrame) -> str:
+    """Whether the trainings agree, computed at each task's largest budget: per condition,
+    whether each training's curve rises, its fastest motion and its first failure from the
+    slowest demonstration up; then on how many conditions all trainings agree on rising."""
+    lines, agree, total = [], 0, 0
+    for task, r_task in rises.groupby("task", sort=False):
+        last = r_task[r_task["epochs"] == r_task["epochs"].max()]
+        seeds = sorted(int(v) for v in last["training_seed"].unique())
+        if len(seeds) < 2:
+            raise ConfigError(f"{task}: the study holds one training ({seeds}); nothing to compare")
+        low = min(check_task(task).demo_freqs)
+        parts = []
+        for cond, g in last.groupby("condition", sort=False):
+            g = g.sort_values("training_seed")
+            total += 1
+            agree += g["rises"].nunique() == 1
+            each = "; ".join(
+                f"seed {x.training_seed} "
+                + ("rises" if x.rises else f"does not rise ({_not_rising(x)})")
+                + ", "
+                + _fastest(x, low).removeprefix(f"{x.condition} ")
+                for x in g.itertuples()
+            )
+            parts.append(f"{cond}: {each}")
+        seeds_s = ", ".join(str(v) for v in seeds)
+        lines.append(
+            f"- **{task}** after {int(last['epochs'].iloc[0])} epochs, training seeds "
+            f"{seeds_s}: " + ". ".join(parts) + "."
+        )
+    lines.append(
+        f"On {agree} of {total} conditions every training's curve "
+        + ("does the same" if agree == total else "does the same (rises, or does not)")
+        + " at the largest budget."
+    )
+    return "\n".join(lines)
+
+
+def trainings_caption(points: pd.DataFrame) -> str:
+    """The caption of the trainings figure, from what it draws."""
+    seeds = sorted(int(v) for v in points["training_seed"].unique())
+    seeds_s = ", ".join(str(v) for v in seeds[:-1]) + f" and {seeds[-1]}"
+    e = _epochs_list(points.groupby("task")["epochs"].max())
+    return (
+        f"The study's {len(seeds)} trainings of each task's VFIL model (training seeds "
+        f"{seeds_s}; seed {seeds[0]} is the model every later chapter runs), on the same "
+        "demonstrations and the same schedule. Top row: the next-step loss at each budget on "
+        "the held-out demonstrations (filled) and on the training demonstrations (hollow), "
+        "one colour per training. Other rows: plain VFIL of each training's model after all "
+        f"its epochs ({e}), real frequency against the command, one attempt per point, "
+        "every training meeting the same seed at a command; a line joins successive "
+        "successful commands only, a cross at 0 Hz is a failed attempt, the grey band the "
+        "demonstrated frequencies, the dotted line $f^{res} = f^{cmd}$. There is no "
+        "counterpart in the paper."
+    )

@@ -37,6 +37,8 @@ __all__ = [
     "budget_colors",
     "plot_budget_losses",
     "plot_budget_curves",
+    "training_colors",
+    "plot_training_losses",
 ]
 
 #: one colour per group (gain set or method), stable across chapters
@@ -465,28 +467,64 @@ def plot_budget_losses(
     return ax
 
 
+def training_colors(seeds: Sequence[int]) -> dict[int, str]:
+    """One colour per training seed of the budget study, the first (the chapters' model)
+    the VFIL blue."""
+    others = ["tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
+    s = sorted({int(v) for v in seeds})
+    return {v: COLORS["vfilc"] if k == 0 else others[(k - 1) % len(others)]
+            for k, v in enumerate(s)}  # fmt: skip
+
+
+def plot_training_losses(ax: Axes, losses: pd.DataFrame, *, title: str | None = None) -> Axes:
+    """The next-step loss at each budget of each training (``training_seed``) of one model,
+    held-out (filled) and training demonstrations (hollow)
+    (:func:`vfilc.runs.budget.budget_losses`)."""
+    colors = training_colors(losses["training_seed"])
+    for seed, b in losses.groupby("training_seed"):
+        c = colors[int(seed)]
+        b = b.sort_values("epochs")
+        ax.semilogy(b["epochs"], b["held_out"], "o-", color=c, ms=5,
+                    label=f"seed {seed}, held-out demos")  # fmt: skip
+        ax.semilogy(b["epochs"], b["training"], "o--", color=c, ms=5, mfc="none", lw=0.8,
+                    label=f"seed {seed}, training demos")  # fmt: skip
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("loss (standardised MSE)")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
 def plot_budget_curves(
     ax: Axes,
     points: pd.DataFrame,
     *,
     band: tuple[float, float] | None = None,
     title: str | None = None,
+    by: str = "epochs",
 ) -> Axes:
-    """Plain VFIL's real frequency against the command, one line per budget
-    (:func:`vfilc.book.budget.budget_points` of one task and condition), broken where an
-    attempt failed; a failed attempt is a cross at 0 Hz in its budget's colour, the budgets'
-    crosses side by side."""
+    """Plain VFIL's real frequency against the command, one line per budget (``by="epochs"``)
+    or per training (``by="training_seed"``) (:func:`vfilc.book.budget.budget_points` of one
+    task and condition), broken where an attempt failed; a failed attempt is a cross at 0 Hz
+    in its line's colour, the lines' crosses side by side."""
+    if by == "epochs":
+        colors: Mapping = budget_colors(points["epochs"])
+        name = "{} epochs"
+    elif by == "training_seed":
+        colors = training_colors(points["training_seed"])
+        name = "training seed {}"
+    else:
+        raise ValueError(f"by must be 'epochs' or 'training_seed', got {by!r}")
     lo, hi = float(points["f_cmd"].min()), float(points["f_cmd"].max())
     ax.plot([lo, hi], [lo, hi], color="0.6", ls=":", lw=1, label="$f^{res} = f^{cmd}$")
     if band is not None:
         ax.axvspan(*band, color="0.85", lw=0, zorder=0, label="demonstrated")
-    colors = budget_colors(points["epochs"])
-    for k, (epochs, d) in enumerate(points.groupby("epochs")):
+    for k, (value, d) in enumerate(points.groupby(by)):
         d = d.sort_values("f_cmd")
-        c = colors[int(epochs)]
+        c = colors[int(value)]
         # a failed command is NaN: the line breaks there instead of bridging it
         f_res = d["f_res"].where(d["failure"] == "")
-        ax.plot(d["f_cmd"], f_res, "o-", color=c, ms=4, lw=1.2, label=f"{epochs} epochs")
+        ax.plot(d["f_cmd"], f_res, "o-", color=c, ms=4, lw=1.2, label=name.format(value))
         bad = d[d["failure"] != ""]
         shift = (k - (len(colors) - 1) / 2) * 0.022 * (hi - lo)
         ax.plot(bad["f_cmd"] + shift, np.zeros(len(bad)), "x", color=c, ms=6, mew=1.5)

@@ -406,6 +406,11 @@ BUDGET_FRACTIONS: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
 HELD_OUT_SEED0 = 1000
 #: Held-out demonstrations per demonstrated setting (condition and frequency).
 HELD_OUT_PER_SETTING = 1
+#: Training seeds of each task's VFIL model in the study (``TrainingSchedule.seed``: the
+#: initial weights, the windows' order and the training noise).  The first is the profile's
+#: own, the model every later chapter runs; the others are trained for the study alone, to
+#: show whether what one training shows holds for another.
+BUDGET_TRAININGS: tuple[int, ...] = (0, 1)
 
 
 def resolve_device(value: object, name: str = "device") -> str:

@@ -45,6 +45,7 @@ from vfilc.core.config import (
     Profile,
     check_method,
     check_profile,
+    check_seed,
     check_task,
     resolve_device,
 )
@@ -74,6 +75,7 @@ __all__ = [
     "epoch_seconds",
     "estimate_training",
     "train_all",
+    "train_seeds",
 ]
 
 #: Positions of the angular velocities within :data:`vfilc.learning.model.OUTPUT_NAMES`.
@@ -145,16 +147,21 @@ def build_dataset(
     return ins, outs
 
 
-def schedule_for(profile: str | Profile, label_noise: float | None = None) -> TrainingSchedule:
+def schedule_for(
+    profile: str | Profile, label_noise: float | None = None, seed: int | None = None
+) -> TrainingSchedule:
     """The training schedule of a profile (see the deviations page for why ``full`` is short).
 
     A profile with ``device="auto"`` (``paper``) trains on CUDA when torch sees a GPU.
     ``label_noise`` replaces the schedule's label noise (the non-VFIL candidates of
-    :mod:`vfilc.runs.baseline`).
+    :mod:`vfilc.runs.baseline`), ``seed`` its training seed (the budget study's second
+    trainings, ``config.BUDGET_TRAININGS``); None keeps the profile's.
     """
     prof = check_profile(profile)
     whole = prof.window_s is None
-    extra = {} if label_noise is None else {"label_noise": label_noise}
+    extra: dict = {} if label_noise is None else {"label_noise": label_noise}
+    if seed is not None:
+        extra["seed"] = check_seed(seed, "training seed")
     return TrainingSchedule(
         **extra,
         epochs=prof.epochs,
@@ -318,10 +325,11 @@ def _model_store(
     demos_dir: Path | None,
     label_noise: float | None = None,
     readonly: bool = False,
+    seed: int | None = None,
 ):
     spec = check_task(task)
     method = check_method(method)
-    schedule = schedule_for(profile, label_noise)
+    schedule = schedule_for(profile, label_noise, seed)
     demos = load_demos(spec.name, demos_dir)
     return (
         spec,
@@ -339,10 +347,11 @@ def _train_or_reuse(
     demos_dir: Path | None = None,
     progress: bool = True,
     label_noise: float | None = None,
+    seed: int | None = None,
 ) -> tuple[Path, bool]:
     """``(weights, reused)``: the model of ``task`` for ``method``, trained unless cached."""
     spec, method, schedule, demos, store = _model_store(
-        task, method, profile, demos_dir, label_noise
+        task, method, profile, demos_dir, label_noise, seed=seed
     )
     weights = store.path / "model.pt"
     if weights.exists():
@@ -397,13 +406,15 @@ def train_task_model(
     demos_dir: Path | None = None,
     progress: bool = True,
     label_noise: float | None = None,
+    seed: int | None = None,
 ) -> Path:
     """Train (or reuse) the model of ``task`` for ``method``; returns its weights file.
 
     ``label_noise`` (Hz) overrides the schedule's: the non-VFIL candidates of
     :mod:`vfilc.runs.baseline` (use :func:`vfilc.runs.baseline.task_models` for the models the
-    experiments run, the chosen baseline among them)."""
-    return _train_or_reuse(task, method, profile, demos_dir, progress, label_noise)[0]
+    experiments run, the chosen baseline among them).  ``seed`` overrides its training seed
+    (the budget study's other trainings); the profile's own seed gives the profile's model."""
+    return _train_or_reuse(task, method, profile, demos_dir, progress, label_noise, seed)[0]
 
 
 def is_trained(
@@ -413,10 +424,12 @@ def is_trained(
     *,
     demos_dir: Path | None = None,
     label_noise: float | None = None,
+    seed: int | None = None,
 ) -> bool:
     """Whether the model of ``task`` for ``method`` and ``profile`` is in the cache (only a
     look: the store is opened read-only, so nothing is created on disk)."""
-    *_, store = _model_store(task, method, profile, demos_dir, label_noise, readonly=True)
+    *_, store = _model_store(task, method, profile, demos_dir, label_noise, readonly=True,
+                             seed=seed)  # fmt: skip
     return (store.path / "model.pt").exists()
 
 
@@ -434,11 +447,12 @@ def training_jobs(
     return out
 
 
-def train_job(job: tuple[str, str, str, float]) -> list:
-    """``(task, method, profile, label noise)`` -> ``[weights path, reused]``; module level, for
-    worker pools."""
-    task, method, profile, noise = job
-    path, reused = _train_or_reuse(task, method, profile, progress=False, label_noise=noise)
+def train_job(job: tuple) -> list:
+    """``(task, method, profile, label noise)`` or ``(..., label noise, training seed)`` ->
+    ``[weights path, reused]``; module level, for worker pools."""
+    task, method, profile, noise, *seed = job
+    path, reused = _train_or_reuse(task, method, profile, progress=False, label_noise=noise,
+                                   seed=seed[0] if seed else None)  # fmt: skip
     return [str(path), reused]
 
 
@@ -553,4 +567,40 @@ def train_all(
         done = run_sweep(train_job, jobs, executor=ex, progress=progress)
     paths = {(t, m, n): Path(p) for (t, m, _, n), (p, _) in zip(jobs, done, strict=True)}
     reused = {(t, m, n) for (t, m, _, n), (_, r) in zip(jobs, done, strict=True) if r}
+    return TrainedModels(paths, reused, time.perf_counter() - t0)
+
+
+def train_seeds(
+    profile: str | Profile,
+    seeds: Sequence[int],
+    tasks: Sequence[str] = ("wiping", "mixing", "shaking"),
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    progress: bool = True,
+) -> TrainedModels:
+    """Train (or reuse) each task's VFIL model once per training seed of ``seeds``, as one
+    sweep like :func:`train_all`: ``(task, seed) -> weights``.  The profile's own seed gives
+    the profile's model (the cache's, where :func:`train_all` made it); the learning
+    chapter's study trains ``config.BUDGET_TRAININGS``."""
+    import time
+
+    from vfilc.core.parallel import make_executor, run_sweep
+
+    prof = check_profile(profile)
+    if isinstance(seeds, (str, bytes)) or not isinstance(seeds, Sequence) or not seeds:
+        raise ConfigError(f"seeds must be a non-empty sequence of training seeds, got {seeds!r}")
+    seeds = [check_seed(s, "training seed") for s in seeds]
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"seeds must differ, got {seeds}")
+    noise = schedule_for(prof).label_noise
+    jobs = [(check_task(t).name, "vfilc", prof.name, noise, s) for t in tasks for s in seeds]
+    t0 = time.perf_counter()
+    todo = [j for j in jobs if not is_trained(j[0], "vfilc", prof, seed=j[4])]
+    if todo:
+        print(estimate_training(prof, todo, workers), flush=True)
+    with make_executor(workers, address) as ex:
+        done = run_sweep(train_job, jobs, executor=ex, progress=progress)
+    paths = {(t, s): Path(p) for (t, _, _, _, s), (p, _) in zip(jobs, done, strict=True)}
+    reused = {(t, s) for (t, _, _, _, s), (_, r) in zip(jobs, done, strict=True) if r}
     return TrainedModels(paths, reused, time.perf_counter() - t0)

@@ -13,12 +13,17 @@ the profile's epochs).  For each task's VFIL model this module measures, at ever
   task, one attempt each (no retry: a failure is the point's result).  Every budget meets the
   same seeds, so the budgets differ only in their model.
 
+Both are measured for more than one training of the model (``config.BUDGET_TRAININGS``:
+the profile's own and trainings with other seeds, :func:`vfilc.learning.training.train_seeds`),
+at the same attempt seeds, so that what one training shows can be checked on another.
+
 The attempts are stored per trial (:func:`vfilc.runs.protocol.run_stage`), so a rerun resumes
 and an unchanged one reuses; the tables go to ``data/results/learning/``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -44,7 +49,13 @@ from vfilc.runs.demos import held_out_dir
 from vfilc.runs.experiment import TrialSpec, run_trial
 from vfilc.runs.protocol import run_stage, trial_seed
 
-__all__ = ["budget_specs", "run_budget_curves", "run_budget_trial", "budget_losses"]
+__all__ = [
+    "budget_specs",
+    "run_budget_curves",
+    "run_budget_trial",
+    "budget_losses",
+    "training_seed",
+]
 
 #: added to the caller's seed, apart from the protocol's and the Beyond chapter's seeds
 _SEED_OFFSET = 11
@@ -54,19 +65,46 @@ def _out(out_dir: Path | None) -> Path:
     return (out_dir if out_dir is not None else DATA_DIR / "results") / "learning"
 
 
-def budget_specs(task: str, profile: str | Profile, weights: str | Path, *,
+def _trainings(weights: str | Path | Sequence[str | Path]) -> list[Path]:
+    """``weights`` as a list of model files: one file, or one per training."""
+    many = isinstance(weights, Sequence) and not isinstance(weights, (str, bytes))
+    paths = [Path(w) for w in (weights if many else [weights])]  # type: ignore[union-attr]
+    if not paths:
+        raise ConfigError("weights must name at least one model file")
+    if len(set(paths)) != len(paths):
+        raise ConfigError(f"weights name one model twice: {[str(p) for p in paths]}")
+    return paths
+
+
+def training_seed(weights: str | Path) -> int:
+    """The training seed a model file of :func:`vfilc.learning.training.train_task_model`
+    records (``schedule_seed``); a file that records none is refused by name."""
+    meta = load_model(weights)[3]
+    if "schedule_seed" not in meta:
+        raise ConfigError(f"{weights} records no training seed (schedule_seed): it was not "
+                          "trained by train_task_model")  # fmt: skip
+    return int(meta["schedule_seed"])
+
+
+def budget_specs(task: str, profile: str | Profile,
+                 weights: str | Path | Sequence[str | Path], *,
                  seed: int = 0) -> list[TrialSpec]:  # fmt: skip
-    """One plain-VFIL trial (one iteration, no retry) per budget of the VFIL model
-    ``weights``, condition and command of the task's grid."""
+    """One plain-VFIL trial (one iteration, no retry) per training (``weights``: the VFIL
+    model's file, or one per training), budget, condition and command of the task's grid."""
     spec = check_task(task)
     prof = check_profile(profile)
     check_seed(seed, "seed")
-    snaps = model_snapshots(weights)
+    paths = _trainings(weights)
+    seeds = [training_seed(w) for w in paths]
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"weights must be trainings of different seeds, got seeds {seeds}")
+    snaps = [model_snapshots(w) for w in paths]
     out = []
     for ci, cond in enumerate(spec.conditions):
         for f_cmd in extrapolation_commands(spec.name, prof.name):
-            ts = trial_seed(seed + _SEED_OFFSET, f_cmd, ci, 0)  # the same for every budget
-            for path in snaps.values():
+            # the same for every training and budget: they differ only in their model
+            ts = trial_seed(seed + _SEED_OFFSET, f_cmd, ci, 0)
+            for path in (p for s in snaps for p in s.values()):
                 out.append(TrialSpec(task=spec.name, method="vfilc", condition=cond,
                                      f_cmd=f_cmd, gain_set="basic", trial=0, n_iterations=1,
                                      max_retries=0, model_path=str(path), seed=ts))  # fmt: skip
@@ -76,7 +114,7 @@ def budget_specs(task: str, profile: str | Profile, weights: str | Path, *,
 def run_budget_curves(
     task: str,
     profile: str | Profile,
-    weights: str | Path,
+    weights: str | Path | Sequence[str | Path],
     *,
     workers: int = 1,
     address: str | None = None,
@@ -84,8 +122,9 @@ def run_budget_curves(
     out_dir: Path | None = None,
     progress: bool = True,
 ) -> pd.DataFrame:
-    """Run (or resume) :func:`budget_specs`: the attempts' table with an ``epochs`` column
-    (the budget of the model each attempt ran), also written to
+    """Run (or resume) :func:`budget_specs`: the attempts' table with ``epochs`` and
+    ``training_seed`` columns (the budget and the training of the model each attempt ran),
+    also written to
     ``data/results/learning/budget_curves_<task>.csv``."""
     spec = check_task(task)
     prof = check_profile(profile)
@@ -99,10 +138,12 @@ def run_budget_curves(
 
 
 def run_budget_trial(spec: TrialSpec) -> pd.DataFrame:
-    """:func:`vfilc.runs.experiment.run_trial` with the budget of its model, ``epochs`` (the
-    epochs the model file says it ran); module level, for worker processes."""
+    """:func:`vfilc.runs.experiment.run_trial` with the budget and the training of its model,
+    ``epochs`` (the epochs the model file says it ran) and ``training_seed``; module level,
+    for worker processes."""
     table = run_trial(spec)
-    return table.assign(epochs=int(load_model(spec.model_path)[3]["epochs_run"]))
+    meta = load_model(spec.model_path)[3]
+    return table.assign(epochs=int(meta["epochs_run"]), training_seed=int(meta["schedule_seed"]))
 
 
 def _first_offsets(demos, task: str, method: str) -> tuple[list, list]:
@@ -124,7 +165,8 @@ def budget_losses(
     *,
     demos_dir: Path | None = None,
 ) -> pd.DataFrame:
-    """Per budget of the model ``weights``: ``epochs``, the ``held_out`` and the ``training``
+    """Per training (``weights``: one model file or one per training) and budget:
+    ``training_seed``, ``epochs``, the ``held_out`` and the ``training``
     next-step loss (:func:`vfilc.learning.training.teacher_forced_loss`, each demonstration
     once, at its first resampling offset) on the held-out and on the training
     demonstrations of ``task`` (``demos_dir``, default ``DATA_DIR/demos``)."""
@@ -136,7 +178,10 @@ def budget_losses(
     h_in, h_out = _first_offsets(held, spec.name, method)
     t_in, t_out = _first_offsets(load_demos(spec.name, demos_dir), spec.name, method)
     rows = []
-    for e, path in model_snapshots(weights).items():
-        rows.append({"epochs": e, "held_out": teacher_forced_loss(path, h_in, h_out),
-                     "training": teacher_forced_loss(path, t_in, t_out)})  # fmt: skip
+    for w in _trainings(weights):
+        s = training_seed(w)
+        for e, path in model_snapshots(w).items():
+            rows.append({"training_seed": s, "epochs": e,
+                         "held_out": teacher_forced_loss(path, h_in, h_out),
+                         "training": teacher_forced_loss(path, t_in, t_out)})  # fmt: skip
     return pd.DataFrame(rows)
