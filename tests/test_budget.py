@@ -261,13 +261,13 @@ def test_trainings_lines_compare_the_trainings_at_the_largest_budget() -> None:
     # only the largest budget (4 epochs) is compared
     assert text.startswith("- **wiping** after 4 epochs, training seeds 0, 1: ")
     assert (
-        "h10cm: seed 0 rises, 1.10 Hz at a 1.4 Hz command, no failure from 0.4 Hz up; "
-        "seed 1 does not rise (h10cm falls at 1.4 Hz), 0.70 Hz at a 1 Hz command, no failure "
-        "from 0.4 Hz up." in text
+        "h10cm: seed 0 rises, fastest 1.10 Hz at a 1.4 Hz command, no failure from 0.4 Hz up; "
+        "seed 1 falls at 1.4 Hz, fastest 0.70 Hz at a 1 Hz command, no failure from 0.4 Hz "
+        "up." in text
     )
     assert (
-        "h15cm: seed 0 rises, 0.90 Hz at a 1 Hz command, first failure from 0.4 Hz up at "
-        "1.4 Hz (speed_limit); seed 1 rises, 1.20 Hz at a 1.4 Hz command" in text
+        "h15cm: seed 0 rises, fastest 0.90 Hz at a 1 Hz command, first failure from 0.4 Hz up "
+        "at 1.4 Hz (speed_limit); seed 1 rises, fastest 1.20 Hz at a 1.4 Hz command" in text
     )
     assert text.endswith("On 1 of 2 conditions every training's curve does the same (rises, "
                          "or does not) at the largest budget.")  # fmt: skip
@@ -281,5 +281,16 @@ def test_trainings_lines_compare_the_trainings_at_the_largest_budget() -> None:
     cap = trainings_caption(points[points.epochs == 4])
     assert "2 trainings" in cap and "seeds 0 and 1; seed 0 is the model" in cap
     assert "after all its epochs (4)" in cap
+    # a curve that fails at its slowest demonstration does not rise, and says so once
+    early = _table([(4, "h10cm", 0.6, nan, "grasp_lost"), (4, "h10cm", 1.0, 0.9, ""),
+                    (4, "h10cm", 1.4, 1.1, "")], training_seed=1)  # fmt: skip
+    r2 = budget_rises(budget_points({"wiping": pd.concat([seed0[seed0.condition == "h10cm"],
+                                                          early])}))  # fmt: skip
+    t2 = trainings_lines(r2)
+    assert (
+        "seed 1 does not rise: it fails first at 0.6 Hz (grasp_lost), no successful command "
+        "from 0.4 Hz up before it; fastest 1.10 Hz at a 1.4 Hz command." in t2
+    )
+    assert "On 0 of 1 conditions" in t2
     with pytest.raises(ConfigError, match="one training"):
         trainings_lines(rises[rises.training_seed == 0])

@@ -38,7 +38,7 @@ this table, never one below (``tests/test_layers.py`` fails the build when one d
 | runs | vfilc.runs.protocol | the protocol's and the ablation's trials, run once and stored |
 | runs | vfilc.runs.baseline | the fair non-VFIL baseline, chosen at the demonstrated frequencies |
 | runs | vfilc.runs.beyond | the experiments past the paper: grid, per-cycle ILC, D filter |
-| runs | vfilc.runs.budget | the training budgets: held-out loss, plain-VFIL curves per budget |
+| runs | vfilc.runs.budget | training budgets and seeds: held-out loss, plain-VFIL curves |
 | runs | vfilc.runs.replay | a recorded demonstration in the model's place: the plant alone |
 | runs | vfilc.runs.measures | what a run is judged by: errors, paired reductions, rates, failures |
 | runs | vfilc.runs.scaling | the cost of trials as their number grows (the bench) |
@@ -49,7 +49,7 @@ this table, never one below (``tests/test_layers.py`` fails the build when one d
 | book | vfilc.book.paper | our numbers beside the paper's, with what each rests on |
 | book | vfilc.book.figure_map | each paper figure and number, and where the book reproduces it |
 | book | vfilc.book.beyond | what the chapter past the paper shows, computed from its trials |
-| book | vfilc.book.budget | what the budget study shows: which curves rise, computed |
+| book | vfilc.book.budget | the budget study: which curves rise, whether trainings agree |
 | book | vfilc.book.plots | the paper's figure kinds |
 | book | vfilc.book.task_chapter | a task chapter's run and its figures, tables and text |
 | book | vfilc.book.notebook | the chapters' parameters and their checks |

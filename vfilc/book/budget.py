@@ -226,6 +226,33 @@ def budget_lines(
     return "\n".join(lines)
 
 
+def _training_reading(x, low: float) -> str:
+    """One training's curve of one condition, for :func:`trainings_lines`: whether it rises
+    (or where it falls, or that it fails first), its fastest motion and its first failure."""
+    seed = f"seed {x.training_seed}"
+    if x.succeeded == 0:
+        return f"{seed} fails at every command"
+    fastest = f"fastest {x.peak:.2f} Hz at a {x.peak_at:g} Hz command"
+    failure = (
+        f"first failure from {low:g} Hz up at {x.first_failure:g} Hz ({x.failure_kind})"
+        if x.first_failure == x.first_failure
+        else f"no failure from {low:g} Hz up"
+    )
+    if x.rises:
+        return f"{seed} rises, {fastest}, {failure}"
+    if x.falls_at == x.falls_at:
+        return f"{seed} falls at {x.falls_at:g} Hz, {fastest}, {failure}"
+    before = (
+        f"no successful command from {low:g} Hz up before it"
+        if x.before == 0
+        else "one successful command before it"
+    )
+    return (
+        f"{seed} does not rise: it fails first at {x.first_failure:g} Hz "
+        f"({x.failure_kind}), {before}; {fastest}"
+    )
+
+
 def trainings_lines(rises: pd.DataFrame) -> str:
     """Whether the trainings agree, computed at each task's largest budget: per condition,
     whether each training's curve rises, its fastest motion and its first failure from the
@@ -242,13 +269,7 @@ def trainings_lines(rises: pd.DataFrame) -> str:
             g = g.sort_values("training_seed")
             total += 1
             agree += g["rises"].nunique() == 1
-            each = "; ".join(
-                f"seed {x.training_seed} "
-                + ("rises" if x.rises else f"does not rise ({_not_rising(x)})")
-                + ", "
-                + _fastest(x, low).removeprefix(f"{x.condition} ")
-                for x in g.itertuples()
-            )
+            each = "; ".join(_training_reading(x, low) for x in g.itertuples())
             parts.append(f"{cond}: {each}")
         seeds_s = ", ".join(str(v) for v in seeds)
         lines.append(
