@@ -7,14 +7,15 @@ The learning chapter measures plain VFIL's curve on every training of
 the task's whole protocol (:func:`vfilc.runs.protocol.run_protocol`) once per training: the
 VFILC model of that training seed (:func:`vfilc.learning.training.train_seeds`, reused from
 the learning chapter where it ran), the same chosen non-VFIL baseline and the same trial
-seeds.  The results go to ``data/results/trainings/`` (the trials of both runs in one store,
-so the baseline's trials, the same in both, run once).  It prints per training the paper's
-rows of the task (:func:`vfilc.book.paper.compare`, with their bootstrap intervals) and the
-VFILC failures per setting by kind, and writes them to
-``data/results/trainings/<task>_paper_rows.csv`` and ``<task>_failures.csv``.
+seeds (:func:`vfilc.runs.protocol.run_protocol_training`, the task chapters' store, so the
+trials a chapter has run are reused).  It prints per training the paper's rows of the task
+(:func:`vfilc.book.task_chapter.trainings_against_the_paper`, with their bootstrap
+intervals) and the VFILC failures per command by kind (``trainings_failures``), and writes
+them to ``data/results/trainings/<task>_paper_rows.csv`` and ``<task>_failures.csv``.
 
 The first training's run is chapter 06's (07's, 08's) own, at the same seeds: its rows equal
-the chapter's.
+the chapter's.  Chapters 06 and 08 show the same tables; this runs them for mixing too,
+whose protocol costs the most.
 """
 
 from __future__ import annotations  # isort: skip_file
@@ -28,13 +29,12 @@ import pandas as pd
 
 
 def main(argv=None) -> int:
-    from vfilc.book.paper import compare
+    from vfilc.book.task_chapter import trainings_against_the_paper, trainings_failures
     from vfilc.core.config import BUDGET_TRAININGS, DATA_DIR, check_profile, check_task
     from vfilc.core.config import check_workers
     from vfilc.learning.training import train_seeds
-    from vfilc.runs.baseline import select_baseline
-    from vfilc.runs.measures import failure_counts
-    from vfilc.runs.protocol import run_protocol
+    from vfilc.runs.baseline import task_models
+    from vfilc.runs.protocol import run_protocol_training
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", default="wiping")
@@ -44,39 +44,23 @@ def main(argv=None) -> int:
     task = check_task(a.task).name
     prof = check_profile(a.profile)
     workers = check_workers(a.workers)
-    root = DATA_DIR / "results" / "trainings"
     t0 = time.perf_counter()
     trained = train_seeds(prof, BUDGET_TRAININGS, (task,), workers=workers, progress=True)
-    baseline = select_baseline(task, prof, workers=workers, progress=True).path
-    rows, fails = [], []
+    models = task_models(task, prof, workers=workers, progress=True)
+    tables = {}
     for s in BUDGET_TRAININGS:
-        models = {"vfilc": str(trained[(task, s)]), "non_vfil": str(baseline)}
-        table = run_protocol(task, prof, models, workers=workers, out_dir=root, progress=True)
-        table.to_parquet(root / f"{task}_training{s}.parquet")
-        cmp = compare({task: table})
-        cmp = cmp[cmp.task == task].assign(training_seed=s)
-        rows.append(cmp)
-        vf = table[table.method == "vfilc"]
-        for (f_cmd, gain, cond), d in vf.groupby(["f_cmd", "gain_set", "condition"]):
-            n, bad, _, kinds = failure_counts(d)
-            last = d[d.success.astype(bool)].iteration.max()
-            fails.append({"training_seed": s, "f_cmd": f_cmd, "gain_set": gain,
-                          "condition": cond, "attempts": n, "failed": bad,
-                          "by_kind": kinds, "trials": d.trial.nunique(),
-                          "reached_last": int((d[d.success.astype(bool)]
-                                               .groupby("trial").iteration.max()
-                                               == d.n_iterations.max()).sum()),
-                          "last_iteration": last})  # fmt: skip
+        tables[s] = run_protocol_training(task, prof, {**models, "vfilc": str(trained[(task, s)])},
+                                          workers=workers, progress=True)  # fmt: skip
         print(f"training seed {s}: {time.perf_counter() - t0:.0f} s so far", flush=True)
-    out = pd.concat(rows, ignore_index=True)
-    out.to_csv(root / f"{task}_paper_rows.csv", index=False)
-    f = pd.DataFrame(fails)
-    f.to_csv(root / f"{task}_failures.csv", index=False)
+    root = DATA_DIR / "results" / "trainings"
+    cmp = trainings_against_the_paper(task, tables)
+    cmp.to_csv(root / f"{task}_paper_rows.csv", index=False)
+    fails = trainings_failures(tables)
+    fails.to_csv(root / f"{task}_failures.csv", index=False)
     pd.set_option("display.width", 250)
     pd.set_option("display.max_colwidth", 120)
-    show = ["training_seed", "setting", "metric", "paper", "ours", "ci_low", "ci_high", "basis"]
-    print(out[show].round(3).to_string(index=False))
-    print(f.to_string(index=False))
+    print(cmp.to_string(index=False))
+    print(fails.to_string(index=False))
     print(f"{time.perf_counter() - t0:.0f} s")
     return 0
 

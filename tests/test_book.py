@@ -134,7 +134,7 @@ def test_every_figure_is_drawn_through_the_caption_mechanism(path):
 def test_long_stages_run_without_progress_bars(path):
     src = "\n".join(c.source for c in nbformat.read(path, as_version=4).cells)
     calls = ("generate_demos(", "train_all(", "train_task_model(", "run_protocol(", "task_models(",
-             "select_baseline(")  # fmt: skip
+             "select_baseline(", "train_seeds(", "run_budget_curves(")  # fmt: skip
     for call in calls:
         for m in re.finditer(re.escape(call), src):
             depth, end = 0, m.end()

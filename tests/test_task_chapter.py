@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 
 from vfilc.book.checks import PAPER_FIGURES
+from vfilc.book.paper import compare, fmt_with_interval, paper_results
 from vfilc.book.task_chapter import (
     GRID_FIGURES,
     TaskChapter,
@@ -26,6 +27,8 @@ from vfilc.book.task_chapter import (
     spillage_per_trial,
     spillage_summary,
     task_chapter,
+    trainings_against_the_paper,
+    trainings_failures,
 )
 from vfilc.core.config import GAIN_SETS, TASKS, ConfigError, check_profile
 from vfilc.ilc.law import run_ilc
@@ -278,6 +281,63 @@ def test_task_chapter_refuses_a_task_or_profile_before_any_work():
         task_chapter("wiping", "huge")
 
 
+# --- the protocol on another training ------------------------------------------------------
+
+
+def test_trainings_tables_give_every_paper_row_and_command_per_training():
+    first = _table("wiping")
+    second = _table("wiping", slope=0.4)  # another model: another plant slope
+    # one failed attempt of the second training, at 1.4 Hz
+    k = second.index[(second.method == "vfilc") & (second.f_cmd == 1.4)][0]
+    second.loc[k, ["success", "failure", "f_res"]] = [False, "speed_limit", math.nan]
+    tables = {0: first, 1: second}
+    cmp = trainings_against_the_paper("wiping", tables)
+    n_rows = (paper_results().task == "wiping").sum()
+    assert len(cmp) == 2 * n_rows
+    assert list(cmp["training seed"][:4]) == [0, 1, 0, 1]  # each paper row, then its trainings
+    assert list(cmp.columns) == ["setting", "metric", "paper", "training seed", "ours [95 %]",
+                                 "rests on"]  # fmt: skip
+    # each training's figure is the one compare gives on its table alone
+    row = ("1.4 Hz VFILC basic gains", "error reduction iteration 1 to 10")
+    for s, table in tables.items():
+        c = compare({"wiping": table}).set_index(["task", "setting", "metric"])
+        want = fmt_with_interval(*c.loc[("wiping", *row), ["ours", "ci_low", "ci_high"]], "%")
+        got = cmp[(cmp.setting == row[0]) & (cmp.metric == row[1])
+                  & (cmp["training seed"] == s)]["ours [95 %]"]  # fmt: skip
+        assert got.item() == want
+    fails = trainings_failures(tables).set_index(["training seed", "command (Hz)"])
+    assert set(fails.index) == {(0, 0.6), (0, 1.4), (1, 0.6), (1, 1.4)}
+    assert fails.loc[(0, 1.4), "failed"] == 0 and fails.loc[(1, 1.4), "failed"] == 1
+    assert fails.loc[(1, 1.4), "failures by kind"] == "speed_limit 1"
+    vf14 = first[(first.method == "vfilc") & (first.f_cmd == 1.4)]
+    assert fails.loc[(0, 1.4), "attempts"] == len(vf14)
+    n_trials = vf14.groupby(["condition", "gain_set", "trial"]).ngroups
+    assert fails.loc[(0, 1.4), "trials"] == n_trials
+    assert fails.loc[(0, 1.4), "reached the last iteration"] == n_trials
+
+
+def test_trainings_need_the_chapters_models_and_a_model_that_names_its_seed(tmp_path):
+    with pytest.raises(ConfigError, match="holds no models"):
+        _chapter("wiping").trainings()
+    from vfilc.runs.protocol import run_protocol_training
+
+    with pytest.raises(ConfigError, match="lacks the 'non_vfil' model"):
+        run_protocol_training("wiping", "ci", {"vfilc": "x.pt"})
+    import torch
+
+    from vfilc.learning.model import Normalizer, VFILCNet, save_model
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    path = tmp_path / "model.pt"
+    save_model(path, VFILCNet(hidden=8, num_layers=1), Normalizer().fit(rng.normal(size=(9, 22))),
+               Normalizer().fit(rng.normal(size=(9, 42))), {"epochs_run": 1})  # fmt: skip
+    with pytest.raises(ConfigError, match="records no training seed"):
+        run_protocol_training("wiping", "ci", {"vfilc": str(path), "non_vfil": str(path)},
+                              out_dir=tmp_path)  # fmt: skip
+    assert not (tmp_path / "trainings").exists() and not (tmp_path / "trials").exists()
+
+
 # --- the three chapters' notebooks share their code ---------------------------------------
 
 
@@ -291,7 +351,7 @@ def _code(task: str) -> list[str]:
 def test_the_task_chapters_differ_in_their_task_and_own_cells_only():
     def common(task):
         # a cell only this task has imports what only it uses from the helper
-        own = re.compile(r"from vfilc\.book\.task_chapter import (spillage|grasp)")
+        own = re.compile(r"from vfilc\.book\.task_chapter import (spillage|grasp|trainings)")
         cells = [c for c in _code(task) if not own.search(c)]
         return [c.replace(task, "TASK").replace(CHAPTERS[task][:2], "NN") for c in cells]
 
@@ -300,4 +360,6 @@ def test_the_task_chapters_differ_in_their_task_and_own_cells_only():
     for task in ("mixing", "shaking"):
         assert common(task) == wiping, task
     assert len(_code("mixing")) == len(wiping) + 2  # spillage: figure and table
-    assert len(_code("shaking")) == len(wiping) + 1  # grasp failures
+    # the protocol on another training: wiping and shaking (mixing's protocol costs most)
+    assert len(_code("shaking")) == len(wiping) + 2  # grasp failures, another training
+    assert len(_code("wiping")) == len(wiping) + 1

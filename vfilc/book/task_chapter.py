@@ -34,6 +34,8 @@ __all__ = [
     "spillage_figure",
     "spillage_summary",
     "grasp_failures",
+    "trainings_against_the_paper",
+    "trainings_failures",
 ]
 
 #: the paper's figure of each task's real frequencies (``"f"``) and absolute errors (``"e"``)
@@ -56,6 +58,8 @@ class TaskChapter:
     profile: Profile
     table: pd.DataFrame  #: one row per attempt, as :func:`vfilc.runs.protocol.run_protocol`'s
     seconds: float | None = None  #: wall time of the protocol's stage, for the summary line
+    #: the models the protocol ran (``{"vfilc": ..., "non_vfil": ...}``), for :meth:`trainings`
+    models: dict[str, str] | None = None
 
     @property
     def spec(self) -> TaskSpec:
@@ -262,6 +266,81 @@ class TaskChapter:
         shown = ["setting", "metric", "paper", "ours", "ci_low", "ci_high", "unit", "basis"]
         return cmp[cmp.task == self.task][shown].round(3), departures(self.task, cmp, self.table)
 
+    # --- another training of the VFIL model ------------------------------------------------
+
+    def trainings(self, *, workers: int = 2, address: str | None = None) -> dict[int, pd.DataFrame]:
+        """The protocol once per training of the VFIL model (``config.BUDGET_TRAININGS``, the
+        learning chapter's): ``training seed -> results table``.  This chapter's own table
+        stands for its model's seed; each other training runs
+        :func:`vfilc.runs.protocol.run_protocol_training` with the same baseline and trial
+        seeds (its model from the cache where the learning chapter trained it)."""
+        from vfilc.core.config import BUDGET_TRAININGS, ConfigError
+        from vfilc.learning.training import train_seeds, training_seed
+        from vfilc.runs.protocol import run_protocol_training
+
+        if self.models is None:
+            raise ConfigError(
+                "this chapter holds no models (it was not made by task_chapter): nothing to "
+                "train again"
+            )
+        own = training_seed(self.models["vfilc"])
+        trained = train_seeds(self.profile, BUDGET_TRAININGS, (self.task,), workers=workers,
+                              address=address, progress=False)  # fmt: skip
+        out = {}
+        for s in BUDGET_TRAININGS:
+            if s == own:
+                out[s] = self.table.assign(training_seed=s)
+                continue
+            models = {**self.models, "vfilc": str(trained[(self.task, s)])}
+            out[s] = run_protocol_training(self.task, self.profile, models, workers=workers,
+                                           address=address, progress=False)  # fmt: skip
+        return out
+
+
+def trainings_against_the_paper(task: str, tables: dict[int, pd.DataFrame]) -> pd.DataFrame:
+    """The paper's rows of ``task`` beside ours for every training (``tables``: training seed
+    -> results table, :meth:`TaskChapter.trainings`), one row per paper row and training:
+    ``setting``, ``metric``, ``paper``, ``training seed``, ``ours [95 %]`` (with its bootstrap
+    interval) and what ours ``rests on``."""
+    from vfilc.book.paper import compare, fmt_number, fmt_with_interval
+
+    name = check_task(task).name
+    rows = []
+    for s, table in tables.items():
+        cmp = compare({name: table})
+        for k, r in enumerate(cmp[cmp.task == name].itertuples()):
+            rows.append({
+                "_k": k, "setting": r.setting, "metric": r.metric,
+                "paper": fmt_number(float(r.paper), r.unit), "training seed": int(s),
+                "ours [95 %]": fmt_with_interval(r.ours, r.ci_low, r.ci_high, r.unit),
+                "rests on": r.basis,
+            })  # fmt: skip
+    out = pd.DataFrame(rows)
+    return out.sort_values(["_k", "training seed"], kind="stable", ignore_index=True).drop(
+        columns="_k"
+    )
+
+
+def trainings_failures(tables: dict[int, pd.DataFrame]) -> pd.DataFrame:
+    """Per training and command, the VFILC attempts of every gain set: how many ran and
+    failed, the failures by kind, and how many trials reached their last iteration."""
+    from vfilc.runs.measures import failure_counts
+
+    rows = []
+    for s, table in tables.items():
+        vf = table[table.method == "vfilc"]
+        for f_cmd, d in vf.groupby("f_cmd"):
+            n, failed, _, kinds = failure_counts(d)
+            ok = d[d.success.astype(bool)]
+            reached = ok.groupby(_TRIAL).iteration.max()
+            last = d.groupby(_TRIAL).n_iterations.max()
+            rows.append({"training seed": int(s), "command (Hz)": float(f_cmd),
+                         "attempts": n, "failed": failed, "failures by kind": kinds,
+                         "trials": int(d.groupby(_TRIAL).ngroups),
+                         "reached the last iteration": int(
+                             (reached.reindex(last.index) == last).sum())})  # fmt: skip
+    return pd.DataFrame(rows)
+
 
 def task_chapter(
     task: str, profile: str | Profile, *, workers: int = 2, address: str | None = None
@@ -282,7 +361,7 @@ def task_chapter(
     models = task_models(name, prof, workers=workers, address=address, progress=False)
     t0 = time.perf_counter()
     table = run_protocol(name, prof, models, workers=workers, address=address, progress=False)
-    return TaskChapter(name, prof, table, time.perf_counter() - t0)
+    return TaskChapter(name, prof, table, time.perf_counter() - t0, dict(models))
 
 
 # --- what only one task shows -------------------------------------------------------------

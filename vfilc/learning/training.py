@@ -67,6 +67,7 @@ __all__ = [
     "snapshot_epochs",
     "model_snapshots",
     "teacher_forced_loss",
+    "training_seed",
     "train_task_model",
     "is_trained",
     "load_task_model",
@@ -235,6 +236,18 @@ def model_snapshots(weights: str | Path) -> dict[int, Path]:
     found = {int(p.stem[1:]): p for p in folder.glob("e*.pt") if p.stem[1:].isdigit()}
     return dict(sorted({**{e: p for e, p in found.items() if e <= epochs_run},
                         epochs_run: weights}.items()))  # fmt: skip
+
+
+def training_seed(weights: str | Path) -> int:
+    """The training seed a model file of :func:`train_task_model` records (``schedule_seed``);
+    a file that records none is refused by name."""
+    from vfilc.learning.model import load_model
+
+    meta = load_model(weights)[3]
+    if "schedule_seed" not in meta:
+        raise ConfigError(f"{weights} records no training seed (schedule_seed): it was not "
+                          "trained by train_task_model")  # fmt: skip
+    return int(meta["schedule_seed"])
 
 
 @torch.no_grad()

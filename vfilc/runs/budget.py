@@ -44,6 +44,7 @@ from vfilc.learning.training import (
     model_snapshots,
     sequences_from_demo,
     teacher_forced_loss,
+    training_seed,
 )
 from vfilc.runs.demos import held_out_dir
 from vfilc.runs.experiment import TrialSpec, run_trial
@@ -54,7 +55,6 @@ __all__ = [
     "run_budget_curves",
     "run_budget_trial",
     "budget_losses",
-    "training_seed",
 ]
 
 #: added to the caller's seed, apart from the protocol's and the Beyond chapter's seeds
@@ -74,16 +74,6 @@ def _trainings(weights: str | Path | Sequence[str | Path]) -> list[Path]:
     if len(set(paths)) != len(paths):
         raise ConfigError(f"weights name one model twice: {[str(p) for p in paths]}")
     return paths
-
-
-def training_seed(weights: str | Path) -> int:
-    """The training seed a model file of :func:`vfilc.learning.training.train_task_model`
-    records (``schedule_seed``); a file that records none is refused by name."""
-    meta = load_model(weights)[3]
-    if "schedule_seed" not in meta:
-        raise ConfigError(f"{weights} records no training seed (schedule_seed): it was not "
-                          "trained by train_task_model")  # fmt: skip
-    return int(meta["schedule_seed"])
 
 
 def budget_specs(task: str, profile: str | Profile,

@@ -31,6 +31,7 @@ from vfilc.runs.experiment import TrialSpec, _run_fields, atomic_parquet, run_tr
 __all__ = [
     "protocol_specs",
     "run_protocol",
+    "run_protocol_training",
     "ABLATION_PLANTS",
     "ablation_specs",
     "run_ablation",
@@ -114,6 +115,47 @@ def run_protocol(
     table = run_stage(specs, root / "trials", spec.name, config,
                       parquet=root / f"{spec.name}.parquet", csv=root / f"{spec.name}.csv",
                       workers=workers, address=address, progress=progress)  # fmt: skip
+    return table
+
+
+def run_protocol_training(
+    task: str,
+    profile: str | Profile,
+    model_paths: dict[str, str],
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    seed: int = 0,
+    out_dir: Path | None = None,
+    progress: bool = True,
+) -> Any:
+    """:func:`run_protocol` with another training of the VFILC model (``model_paths["vfilc"]``,
+    one of :func:`vfilc.learning.training.train_seeds`' models): the same trial seeds and the
+    same store, so that the trials it shares with the chapter's run (the baseline's, and every
+    one for the chapter's own model) are reused, not run again.  Its table, with a
+    ``training_seed`` column, goes to ``<results>/trainings/<task>_training<S>.parquet``
+    (and ``.csv``) and leaves the chapter's own table alone."""
+    from vfilc.learning.training import training_seed
+
+    spec = check_task(task)
+    prof = check_profile(profile)
+    for method in METHODS:
+        if method not in model_paths:
+            raise ConfigError(f"model_paths lacks the {method!r} model of {task}")
+    tseed = training_seed(model_paths["vfilc"])
+    root = out_dir if out_dir is not None else DATA_DIR / "results"
+    specs, config = _protocol_stage(spec.name, prof, model_paths, seed, root)
+    out = root / "trainings" / f"{spec.name}_training{tseed}"
+    table = run_stage(specs, root / "trials", spec.name, config, workers=workers,
+                      address=address, progress=progress)  # fmt: skip
+    from vfilc.core.cache import atomic_write
+
+    attrs = dict(table.attrs)
+    table = table.assign(training_seed=tseed)
+    table.attrs.update(attrs)
+    atomic_parquet(table, out.with_suffix(".parquet"))
+    atomic_write(out.with_suffix(".csv"),
+                 lambda fh: fh.write(table.to_csv(index=False).encode()))  # fmt: skip
     return table
 
 
