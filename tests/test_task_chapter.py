@@ -338,6 +338,40 @@ def test_trainings_need_the_chapters_models_and_a_model_that_names_its_seed(tmp_
     assert not (tmp_path / "trainings").exists() and not (tmp_path / "trials").exists()
 
 
+def test_the_protocol_on_another_training_reuses_its_store_and_writes_its_own_table(tmp_path):
+    import pandas as pd
+    import torch
+
+    from vfilc.core.config import check_profile
+    from vfilc.core.parallel import trial_name
+    from vfilc.learning.model import Normalizer, VFILCNet, save_model
+    from vfilc.runs.protocol import _protocol_stage, run_protocol_training, trials_store
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    models = {}
+    for method, meta in (("vfilc", {"schedule_seed": 3}), ("non_vfil", {})):
+        path = tmp_path / f"{method}.pt"
+        norms = [Normalizer().fit(rng.normal(size=(9, n))) for n in (22, 42)]
+        save_model(path, VFILCNet(hidden=8, num_layers=1), *norms, {"epochs_run": 1, **meta})
+        models[method] = str(path)
+    # every trial of the protocol is in the store already: none may run again
+    specs, config = _protocol_stage("wiping", check_profile("ci"), models, 0, tmp_path)
+    store = trials_store(specs, tmp_path / "trials", "wiping", config)
+    for k, spec in enumerate(specs):
+        store.save(trial_name(spec), pd.DataFrame({"method": [spec.method], "trial": spec.trial,
+                                                   "f_res": 0.5 + k}))  # fmt: skip
+    table = run_protocol_training("wiping", "ci", models, out_dir=tmp_path, progress=False)
+    assert table.attrs == {"trials_run": 0, "trials_reused": len(specs)}
+    assert table["training_seed"].tolist() == [3] * len(specs)
+    assert table["f_res"].tolist() == [0.5 + k for k in range(len(specs))]
+    written = pd.read_parquet(tmp_path / "trainings" / "wiping_training3.parquet")
+    pd.testing.assert_frame_equal(written, table, check_exact=True)
+    csv = pd.read_csv(tmp_path / "trainings" / "wiping_training3.csv")
+    assert list(csv.columns) == ["method", "trial", "f_res", "training_seed"]
+    assert not (tmp_path / "wiping.parquet").exists()  # the chapter's own table is left alone
+
+
 # --- the three chapters' notebooks share their code ---------------------------------------
 
 

@@ -455,11 +455,19 @@ def plot_budget_losses(
         name = "VFIL" if method == "vfilc" else "non-VFIL"
         ax.semilogy(losses["epoch"], losses["loss"], color=c, lw=1,
                     label=f"{name}, loss per epoch")  # fmt: skip
-        b = budget_losses[method]
-        ax.semilogy(b["epochs"], b["held_out"], "o-", color=c, ms=5,
-                    label=f"{name}, held-out demos")  # fmt: skip
-        ax.semilogy(b["epochs"], b["training"], "o--", color=c, ms=5, mfc="none", lw=0.8,
-                    label=f"{name}, training demos")  # fmt: skip
+        _budget_markers(ax, budget_losses[method], c, name)
+    return _loss_axes(ax, title)
+
+
+def _budget_markers(ax: Axes, b: pd.DataFrame, color: object, name: str) -> None:
+    """One training's next-step losses at its budgets: held-out (filled), training (hollow)."""
+    ax.semilogy(b["epochs"], b["held_out"], "o-", color=color, ms=5,
+                label=f"{name}, held-out demos")  # fmt: skip
+    ax.semilogy(b["epochs"], b["training"], "o--", color=color, ms=5, mfc="none", lw=0.8,
+                label=f"{name}, training demos")  # fmt: skip
+
+
+def _loss_axes(ax: Axes, title: str | None) -> Axes:
     ax.set_xlabel("epoch")
     ax.set_ylabel("loss (standardised MSE)")
     if title:
@@ -482,17 +490,8 @@ def plot_training_losses(ax: Axes, losses: pd.DataFrame, *, title: str | None = 
     (:func:`vfilc.runs.budget.budget_losses`)."""
     colors = training_colors(losses["training_seed"])
     for seed, b in losses.groupby("training_seed"):
-        c = colors[int(seed)]
-        b = b.sort_values("epochs")
-        ax.semilogy(b["epochs"], b["held_out"], "o-", color=c, ms=5,
-                    label=f"seed {seed}, held-out demos")  # fmt: skip
-        ax.semilogy(b["epochs"], b["training"], "o--", color=c, ms=5, mfc="none", lw=0.8,
-                    label=f"seed {seed}, training demos")  # fmt: skip
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("loss (standardised MSE)")
-    if title:
-        ax.set_title(title)
-    return ax
+        _budget_markers(ax, b.sort_values("epochs"), colors[int(seed)], f"seed {seed}")
+    return _loss_axes(ax, title)
 
 
 def plot_budget_curves(

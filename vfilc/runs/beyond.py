@@ -32,7 +32,6 @@ from vfilc.core.config import (
     D_FILTER_POLE,
     DATA_DIR,
     LEARNED_JOINTS,
-    METHODS,
     TASKS,
     ConfigError,
     Profile,
@@ -44,7 +43,7 @@ from vfilc.core.config import (
 )
 from vfilc.ilc.extrapolation import estimate_slope, extrapolation_commands
 from vfilc.runs.experiment import TrialSpec, data_relative_key
-from vfilc.runs.protocol import run_stage, trial_seed
+from vfilc.runs.protocol import check_model_paths, run_stage, trial_seed
 
 __all__ = [
     "extrapolation_specs",
@@ -79,9 +78,7 @@ def extrapolation_specs(
     spec = check_task(task)
     prof = check_profile(profile)
     b = _beyond(prof)
-    for m in METHODS:
-        if m not in model_paths:
-            raise ConfigError(f"model_paths lacks the {m!r} model of {task}")
+    check_model_paths(spec.name, model_paths)
     cond = spec.conditions[0]
     out = []
     for f_cmd in extrapolation_commands(spec.name, prof.name):

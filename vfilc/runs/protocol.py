@@ -32,6 +32,7 @@ __all__ = [
     "protocol_specs",
     "run_protocol",
     "run_protocol_training",
+    "check_model_paths",
     "ABLATION_PLANTS",
     "ablation_specs",
     "run_ablation",
@@ -61,9 +62,7 @@ def protocol_specs(
     spec = check_task(task)
     prof = check_profile(profile)
     seed = check_seed(seed)
-    for method in METHODS:
-        if method not in model_paths:
-            raise ConfigError(f"model_paths lacks the {method!r} model of {task}")
+    check_model_paths(spec.name, model_paths)
     out = []
     f_video, cond_video = max(spec.trial_freqs), spec.conditions[0]
     for f_cmd in spec.trial_freqs:
@@ -85,6 +84,13 @@ def protocol_specs(
     return out
 
 
+def check_model_paths(task: str, model_paths: Mapping[str, str]) -> None:
+    """Refuse ``model_paths`` unless it names a model file for every method of the protocol."""
+    for method in METHODS:
+        if method not in model_paths:
+            raise ConfigError(f"model_paths lacks the {method!r} model of {task}")
+
+
 def run_protocol(
     task: str,
     profile: str | Profile,
@@ -104,18 +110,9 @@ def run_protocol(
     run resumes without losing a trial.  The table is written to
     ``data/results/<task>.parquet`` and ``.csv``.
     """
-
-    spec = check_task(task)
-    prof = check_profile(profile)
-    for method in METHODS:
-        if method not in model_paths:
-            raise ConfigError(f"model_paths lacks the {method!r} model of {task}")
-    root = out_dir if out_dir is not None else DATA_DIR / "results"
-    specs, config = _protocol_stage(spec.name, prof, model_paths, seed, root)
-    table = run_stage(specs, root / "trials", spec.name, config,
-                      parquet=root / f"{spec.name}.parquet", csv=root / f"{spec.name}.csv",
-                      workers=workers, address=address, progress=progress)  # fmt: skip
-    return table
+    return _run_protocol(task, profile, model_paths, another_training=False,
+                         workers=workers, address=address, seed=seed, out_dir=out_dir,
+                         progress=progress)  # fmt: skip
 
 
 def run_protocol_training(
@@ -135,28 +132,38 @@ def run_protocol_training(
     one for the chapter's own model) are reused, not run again.  Its table, with a
     ``training_seed`` column, goes to ``<results>/trainings/<task>_training<S>.parquet``
     (and ``.csv``) and leaves the chapter's own table alone."""
-    from vfilc.learning.training import training_seed
+    return _run_protocol(task, profile, model_paths, another_training=True,
+                         workers=workers, address=address, seed=seed, out_dir=out_dir,
+                         progress=progress)  # fmt: skip
 
+
+def _run_protocol(
+    task: str,
+    profile: str | Profile,
+    model_paths: dict[str, str],
+    *,
+    another_training: bool,
+    workers: int,
+    address: str | None,
+    seed: int,
+    out_dir: Path | None,
+    progress: bool,
+) -> Any:
     spec = check_task(task)
     prof = check_profile(profile)
-    for method in METHODS:
-        if method not in model_paths:
-            raise ConfigError(f"model_paths lacks the {method!r} model of {task}")
-    tseed = training_seed(model_paths["vfilc"])
+    check_model_paths(spec.name, model_paths)
     root = out_dir if out_dir is not None else DATA_DIR / "results"
-    specs, config = _protocol_stage(spec.name, prof, model_paths, seed, root)
-    out = root / "trainings" / f"{spec.name}_training{tseed}"
-    table = run_stage(specs, root / "trials", spec.name, config, workers=workers,
-                      address=address, progress=progress)  # fmt: skip
-    from vfilc.core.cache import atomic_write
+    out, columns = root / spec.name, None
+    if another_training:
+        from vfilc.learning.training import training_seed
 
-    attrs = dict(table.attrs)
-    table = table.assign(training_seed=tseed)
-    table.attrs.update(attrs)
-    atomic_parquet(table, out.with_suffix(".parquet"))
-    atomic_write(out.with_suffix(".csv"),
-                 lambda fh: fh.write(table.to_csv(index=False).encode()))  # fmt: skip
-    return table
+        tseed = training_seed(model_paths["vfilc"])
+        out, columns = root / "trainings" / f"{spec.name}_training{tseed}", {"training_seed": tseed}
+    specs, config = _protocol_stage(spec.name, prof, model_paths, seed, root)
+    return run_stage(specs, root / "trials", spec.name, config,
+                     parquet=out.with_suffix(".parquet"), csv=out.with_suffix(".csv"),
+                     columns=columns, workers=workers, address=address,
+                     progress=progress)  # fmt: skip
 
 
 def _protocol_stage(
@@ -356,13 +363,14 @@ def run_stage(
     address: str | None = None,
     progress: bool = True,
     given: Mapping[int, Any] | None = None,
+    columns: Mapping[str, Any] | None = None,
 ) -> Any:
     """One stage of trials, the one way every stage runs them: :func:`run_trials` (stored
     per trial, resumable), the tables concatenated in spec order with ``trials_run`` and
-    ``trials_reused`` in ``attrs`` (cache hits say so), written atomically to ``csv`` and
-    ``parquet`` where given.  ``given`` maps spec indices to tables another stage has
-    already produced for the same run (:func:`protocol_first_iterations`): those are not run
-    and count as reused."""
+    ``trials_reused`` in ``attrs`` (cache hits say so), ``columns`` (name: value) appended to
+    every row, written atomically to ``csv`` and ``parquet`` where given.  ``given`` maps spec
+    indices to tables another stage has already produced for the same run
+    (:func:`protocol_first_iterations`): those are not run and count as reused."""
     import pandas as pd
 
     from vfilc.core.cache import atomic_write
@@ -380,6 +388,8 @@ def run_stage(
     it = iter(ran)
     tables = [given[i] if i in given else next(it) for i in range(len(specs))]
     table = pd.concat(tables, ignore_index=True)
+    if columns:
+        table = table.assign(**columns)
     table.attrs.update(trials_run=ran.ran, trials_reused=ran.reused + len(given))
     if parquet is not None:
         atomic_parquet(table, parquet)
