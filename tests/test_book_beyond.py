@@ -158,8 +158,8 @@ def _hand_attempts() -> pd.DataFrame:
         (1.2, "non_vfil", 0, 1, 0.85, ""),
         (1.2, "non_vfil", 1, 1, np.nan, "grasp_lost"),
         (1.2, "vfilc", 0, 1, 0.88, ""),
-        (1.2, "vfilc", 0, 2, np.nan, "no_motion"),
-        (1.2, "vfilc", 1, 1, np.nan, "no_motion"),
+        (1.2, "vfilc", 0, 2, np.nan, "not_measurable"),
+        (1.2, "vfilc", 1, 1, np.nan, "not_measurable"),
     ]
     return pd.DataFrame(
         [
@@ -262,7 +262,7 @@ def test_the_curve_caption_says_what_is_drawn_and_counts_it():
         "iteration, with no success rate either)"
     ) in curve_caption(*extrapolation_curves({"wiping": att})[::-1], 2)
     # no speed-limit failure: no red line is promised
-    att = _hand_attempts().replace({"failure": {"speed_limit": "no_motion"}})
+    att = _hand_attempts().replace({"failure": {"speed_limit": "not_measurable"}})
     cap = curve_caption(*extrapolation_curves({"wiping": att})[::-1], 2)
     assert "red" not in cap and "no attempt hit the speed limit" in cap
 
@@ -326,8 +326,8 @@ def test_following_lines_name_the_range_and_the_failures():
     assert lines[2] == (
         "* **wiping, vfilc** follows the command within 5 % at 1 Hz (its longest run of "
         "neighbouring commands), at 1 of 2 commands in all; failed attempts at this stage: "
-        "speed_limit 1, no_motion 1."
-    )
+        "{term}`speed_limit` 1, {term}`not_measurable` 1."
+    )  # each kind links to the glossary
     assert lines[0].startswith("* **wiping, non_vfil** follows the command within 5 % at no")
 
 
@@ -337,13 +337,13 @@ def test_following_lines_say_where_no_trial_reached_the_stage():
     att = _hand_attempts()
     att = att[~((att.f_cmd == 1.2) & (att.method == "vfilc") & (att.iteration == 2))]
     att.loc[(att.f_cmd == 1.2) & (att.method == "vfilc"), ["f_res", "success", "failure"]] = [
-        np.nan, False, "no_motion"
+        np.nan, False, "not_measurable"
     ]  # fmt: skip
     _, curve = extrapolation_curves({"wiping": att})
     last = following_lines(curve).splitlines()[2]
     assert last.endswith(
-        "failed attempts at this stage: speed_limit 1; at 1.2 Hz no trial reached this stage "
-        "(each stopped at an earlier iteration, whose failures are not counted here)."
+        "failed attempts at this stage: {term}`speed_limit` 1; at 1.2 Hz no trial reached this "
+        "stage (each stopped at an earlier iteration, whose failures are not counted here)."
     ), last
 
 

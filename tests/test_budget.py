@@ -37,6 +37,10 @@ from vfilc.runs import demos
 from vfilc.runs.budget import budget_losses, budget_specs
 
 
+def TERM(kind: str) -> str:  # noqa: N802 - reads as the MyST role it writes
+    return "{term}`" + kind + "`"
+
+
 def _schedule(epochs: int, **more) -> TrainingSchedule:
     return TrainingSchedule(epochs=epochs, window=None, windows_per_sequence=None, hidden=8,
                             num_layers=1, plateau_stop=False, **more)  # fmt: skip
@@ -217,11 +221,14 @@ def test_budget_rises_reads_each_curve_up_to_its_first_failure() -> None:
     assert "it fell by 25 % (on the training demonstrations it fell by 20 %)" in text
     assert "rises from the slowest demonstration (0.4 Hz) up to its first failure" in text
     assert "0 of 1 after 2 epochs (h10cm falls at 1 Hz), 2 of 2 after 4 epochs." in text
-    assert "Failures below 0.4 Hz: h15cm after 4 epochs: 0.3 Hz no_round_trip_15s." in text
+    # each failure kind in the prose links to its glossary entry; the table keeps the code
+    assert (
+        f"Failures below 0.4 Hz: h15cm after 4 epochs: 0.3 Hz {TERM('no_round_trip_15s')}." in text
+    )
     assert (
         "The fastest motion of the 4-epoch model: h10cm 0.95 Hz at a 1 Hz command, first "
-        "failure from 0.4 Hz up at 1.4 Hz (speed_limit); h15cm 1.30 Hz at a 2 Hz command, no "
-        "failure from 0.4 Hz up." in text
+        f"failure from 0.4 Hz up at 1.4 Hz ({TERM('speed_limit')}); h15cm 1.30 Hz at a 2 Hz "
+        "command, no failure from 0.4 Hz up." in text
     )
     cap = budget_caption(points, {"wiping": 6})
     assert "after 2 and 4 epochs" in cap and "(5 commands per curve)" in cap
@@ -267,10 +274,14 @@ def test_trainings_lines_compare_the_trainings_at_the_largest_budget() -> None:
     )
     assert (
         "h15cm: seed 0 rises, fastest 0.90 Hz at a 1 Hz command, first failure from 0.4 Hz up "
-        "at 1.4 Hz (speed_limit); seed 1 rises, fastest 1.20 Hz at a 1.4 Hz command" in text
+        f"at 1.4 Hz ({TERM('speed_limit')}); seed 1 rises, fastest 1.20 Hz at a 1.4 Hz command"
+        in text
     )
-    assert text.endswith("On 1 of 2 conditions every training's curve does the same (rises, "
-                         "or does not) at the largest budget.")  # fmt: skip
+    assert text.endswith(
+        "At the largest budget the trainings agree on whether the curve rises on 1 of 2 "
+        "conditions, and on its first failure from the slowest demonstration up (the command, "
+        "or that there is none) on 1 of 2."
+    )
     losses = {"wiping": pd.DataFrame({"training_seed": [0, 0, 1], "epochs": [2, 4, 4],
                                       "held_out": [0.02, 0.015, 0.03],
                                       "training": [0.01, 0.008, 0.009]})}  # fmt: skip
@@ -288,9 +299,11 @@ def test_trainings_lines_compare_the_trainings_at_the_largest_budget() -> None:
                                                           early])}))  # fmt: skip
     t2 = trainings_lines(r2)
     assert (
-        "seed 1 does not rise: it fails first at 0.6 Hz (grasp_lost), no successful command "
-        "from 0.4 Hz up before it; fastest 1.10 Hz at a 1.4 Hz command." in t2
+        f"seed 1 does not rise: it fails first at 0.6 Hz ({TERM('grasp_lost')}), no successful "
+        "command from 0.4 Hz up before it; fastest 1.10 Hz at a 1.4 Hz command." in t2
     )
-    assert "On 0 of 1 conditions" in t2
+    assert "rises on 0 of 1 conditions, and on its first failure" in t2 and t2.endswith(
+        "on 0 of 1."
+    )
     with pytest.raises(ConfigError, match="one training"):
         trainings_lines(rises[rises.training_seed == 0])

@@ -275,9 +275,9 @@ def test_departures_list_wiping_failures_of_other_kinds_the_paper_did_not_see():
     text = departures("wiping", cmp, t)
     n = int((t.method == "vfilc").sum())
     assert (
-        "failures other than `speed_limit` ones, which the comparison table has no row for: "
-        f"the paper observed none; ours 4 of {n} attempts, {100 * 4 / n:.0f} % (by kind: "
-        "grasp_lost 3, no_round_trip_15s 1)." in text
+        "failures other than {term}`speed_limit` ones, which the comparison table has no row "
+        f"for: the paper observed none; ours 4 of {n} attempts, {100 * 4 / n:.0f} % (by kind: "
+        "{term}`grasp_lost` 3, {term}`no_round_trip_15s` 1)." in text
     )
     assert "1 of the task's 1 rows are listed; one more line, last, compares a count" in text
     assert "VFILC's failed attempts at 1.4 Hz:" not in text  # counted once, in the list
@@ -301,3 +301,15 @@ def test_findings_place_the_trained_commands_failures_by_gain_set_and_reference(
         "demonstration (0.4 Hz)." in text
     )
     assert "at the trained" not in findings("wiping", _table(0.7).assign(f_cmd=0.6))
+
+
+def test_a_failure_kind_in_prose_links_to_its_glossary_entry():
+    from vfilc.book.report import failure_term, fmt_failures
+
+    assert failure_term("speed_limit") == "{term}`speed_limit`"
+    assert failure_term("unstable: bad qacc") == "{term}`unstable`: bad qacc"
+    assert failure_term("") == "" and failure_term("n/a") == "n/a"
+    kinds = ["grasp_lost", "speed_limit", "grasp_lost", ""]
+    assert fmt_failures(kinds) == "grasp_lost 2, speed_limit 1"  # tables keep the codes
+    assert fmt_failures(kinds, terms=True) == "{term}`grasp_lost` 2, {term}`speed_limit` 1"
+    assert fmt_failures([], terms=True) == "none"

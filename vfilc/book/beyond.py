@@ -203,15 +203,14 @@ def following_lines(curve: pd.DataFrame) -> str:
     lines = []
     for _, r in follow.iterrows():
         d = curve[(curve.task == r.task) & (curve.stage == r.stage)]
-        fails = fmt_failures(
-            [
-                k.split(":")[0]
-                for f in d["failures"]
-                if f
-                for k in f.split(",")
-                for _ in range(int(k.split(":")[1]))
-            ]
-        )
+        kinds = [
+            k.split(":")[0]
+            for f in d["failures"]
+            if f
+            for k in f.split(",")
+            for _ in range(int(k.split(":")[1]))
+        ]
+        fails = fmt_failures(kinds, terms=True)
         if not np.isfinite(r.lowest):
             span = f"at no command (0 of {len(d)} commands)"
         else:

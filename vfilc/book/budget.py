@@ -17,10 +17,12 @@ every later chapter runs.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 
 import pandas as pd
 
+from vfilc.book.report import failure_term
 from vfilc.core.config import BUDGET_TRAININGS, ConfigError, check_task
 
 __all__ = [
@@ -146,13 +148,16 @@ def _change(a: float, b: float) -> str:
     return f"fell by {p:.0f} %" if p > 0 else f"rose by {-p:.0f} %"
 
 
+_HZ_KIND = re.compile(r"(?<= Hz )([a-z][a-z0-9_]*)")
+
+
 def _not_rising(x) -> str:
     """Why the curve of one ``budget_rises`` row does not rise."""
     if x.succeeded == 0:
         return f"{x.condition} fails at every command"
     if x.falls_at == x.falls_at:
         return f"{x.condition} falls at {x.falls_at:g} Hz"
-    return f"{x.condition} fails first at {x.first_failure:g} Hz, {x.failure_kind}"
+    return f"{x.condition} fails first at {x.first_failure:g} Hz, {failure_term(x.failure_kind)}"
 
 
 def _fastest(x, low: float) -> str:
@@ -160,7 +165,8 @@ def _fastest(x, low: float) -> str:
     if x.succeeded == 0:
         return f"{x.condition} fails at every command"
     return f"{x.condition} {x.peak:.2f} Hz at a {x.peak_at:g} Hz command" + (
-        f", first failure from {low:g} Hz up at {x.first_failure:g} Hz ({x.failure_kind})"
+        f", first failure from {low:g} Hz up at {x.first_failure:g} Hz "
+        f"({failure_term(x.failure_kind)})"
         if x.first_failure == x.first_failure
         else f", no failure from {low:g} Hz up"
     )
@@ -193,7 +199,9 @@ def _training_line(task: str, r: pd.DataFrame, lo: pd.DataFrame, head: str) -> s
         f". Conditions on which plain VFIL's curve rises from the slowest demonstration "
         f"({low:g} Hz) up to its first failure (or the grid's end): " + ", ".join(parts) + "."
     )
-    under = [f"{x.condition} after {x.epochs} epochs: {x.below_band}"
+    # below_band reads "0.3 Hz no_round_trip_15s, ...": each kind links to the glossary
+    under = [f"{x.condition} after {x.epochs} epochs: "
+             + _HZ_KIND.sub(lambda m: failure_term(m.group(1)), x.below_band)
              for x in r[r["below_band"] != ""].itertuples()]  # fmt: skip
     text += (
         f" Failures below {low:g} Hz: " + "; ".join(under) + "."
@@ -234,7 +242,8 @@ def _training_reading(x, low: float) -> str:
         return f"{seed} fails at every command"
     fastest = f"fastest {x.peak:.2f} Hz at a {x.peak_at:g} Hz command"
     failure = (
-        f"first failure from {low:g} Hz up at {x.first_failure:g} Hz ({x.failure_kind})"
+        f"first failure from {low:g} Hz up at {x.first_failure:g} Hz "
+        f"({failure_term(x.failure_kind)})"
         if x.first_failure == x.first_failure
         else f"no failure from {low:g} Hz up"
     )
@@ -249,15 +258,16 @@ def _training_reading(x, low: float) -> str:
     )
     return (
         f"{seed} does not rise: it fails first at {x.first_failure:g} Hz "
-        f"({x.failure_kind}), {before}; {fastest}"
+        f"({failure_term(x.failure_kind)}), {before}; {fastest}"
     )
 
 
 def trainings_lines(rises: pd.DataFrame) -> str:
     """Whether the trainings agree, computed at each task's largest budget: per condition,
     whether each training's curve rises, its fastest motion and its first failure from the
-    slowest demonstration up; then on how many conditions all trainings agree on rising."""
-    lines, agree, total = [], 0, 0
+    slowest demonstration up; then on how many conditions all trainings agree on rising, and
+    on how many on the first failure."""
+    lines, agree, same_failure, total = [], 0, 0, 0
     for task, r_task in rises.groupby("task", sort=False):
         last = r_task[r_task["epochs"] == r_task["epochs"].max()]
         seeds = sorted(int(v) for v in last["training_seed"].unique())
@@ -269,6 +279,7 @@ def trainings_lines(rises: pd.DataFrame) -> str:
             g = g.sort_values("training_seed")
             total += 1
             agree += g["rises"].nunique() == 1
+            same_failure += g["first_failure"].fillna(-1.0).nunique() == 1  # NaN: none
             each = "; ".join(_training_reading(x, low) for x in g.itertuples())
             parts.append(f"{cond}: {each}")
         seeds_s = ", ".join(str(v) for v in seeds)
@@ -277,9 +288,9 @@ def trainings_lines(rises: pd.DataFrame) -> str:
             f"{seeds_s}: " + ". ".join(parts) + "."
         )
     lines.append(
-        f"On {agree} of {total} conditions every training's curve "
-        + ("does the same" if agree == total else "does the same (rises, or does not)")
-        + " at the largest budget."
+        f"At the largest budget the trainings agree on whether the curve rises on {agree} of "
+        f"{total} conditions, and on its first failure from the slowest demonstration up (the "
+        f"command, or that there is none) on {same_failure} of {total}."
     )
     return "\n".join(lines)
 

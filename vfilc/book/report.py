@@ -11,6 +11,7 @@ ILC's convergence per gain set against the prediction of the measured plant slop
 from __future__ import annotations
 
 import math
+import re
 from collections import Counter
 
 import numpy as np
@@ -32,6 +33,7 @@ __all__ = [
     "measured_slope",
     "convergence_table",
     "fmt_failures",
+    "failure_term",
     "fixed_reference_noise",
     "departures",
 ]
@@ -39,10 +41,23 @@ __all__ = [
 _SETTING = ["method", "f_cmd", "condition"]
 
 
-def fmt_failures(kinds: pd.Series | list[str]) -> str:
-    """``"speed_limit 12, grasp_lost 1"`` (most frequent first), ``"none"`` when empty."""
+def fmt_failures(kinds: pd.Series | list[str], *, terms: bool = False) -> str:
+    """``"speed_limit 12, grasp_lost 1"`` (most frequent first), ``"none"`` when empty; with
+    ``terms`` each kind links to its glossary entry (:func:`failure_term`), for prose."""
     c = Counter(str(k) for k in kinds if k)
-    return ", ".join(f"{k} {n}" for k, n in c.most_common()) or "none"
+    name = failure_term if terms else str
+    return ", ".join(f"{name(k)} {n}" for k, n in c.most_common()) or "none"
+
+
+_KIND = re.compile(r"[a-z][a-z0-9_]*")
+
+
+def failure_term(kind: str) -> str:
+    """A failure kind as the prose writes it: a MyST ``{term}`` link to its entry in the
+    glossary (which defines every kind the code can report), the reason of an
+    ``unstable: <why>`` failure after it; anything that is not a kind is left as it is."""
+    head, sep, why = kind.partition(":")
+    return f"{{term}}`{head}`{sep}{why}" if _KIND.fullmatch(head) else kind
 
 
 def failure_table(table: pd.DataFrame) -> pd.DataFrame:
@@ -465,10 +480,10 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
         other = at[~at.success.astype(bool) & (at.failure.astype(str) != kind)]
         if len(other):
             out.append(
-                f"* VFILC at {f_hi:g} Hz, failures other than `{kind}` ones, which the "
+                f"* VFILC at {f_hi:g} Hz, failures other than {failure_term(kind)} ones, which the "
                 f"comparison table has no row for: the paper observed none; ours "
                 f"{len(other)} of {len(at)} attempts, {100 * len(other) / len(at):.0f} % "
-                f"(by kind: {fmt_failures(other.failure)})."
+                f"(by kind: {fmt_failures(other.failure, terms=True)})."
             )
             listed_other = True
             text += "; one more line, last, compares a count the paper gives only in words"
@@ -542,18 +557,18 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
     if len(nv) and not nv.success.astype(bool).any():
         why.append(
             f"The non-VFIL baseline failed every one of its {len(nv)} attempts at {f_hi:g} Hz "
-            f"({fmt_failures(nv.failure)}): given a label it never saw, its motion never "
-            "started, so no error against it can be computed there."
+            f"({fmt_failures(nv.failure, terms=True)}): given a label it never saw, its motion "
+            "never started, so no error against it can be computed there."
         )
     failed = vf[~vf.success.astype(bool)]
     if len(failed) and not listed_other:  # else the list above has counted them by kind
+        kinds = fmt_failures(failed.failure, terms=True)
         why.append(
-            f"VFILC's failed attempts at {f_hi:g} Hz: {fmt_failures(failed.failure)} "
-            f"(of {len(vf)}); `{REFERENCE_FAILURE}` counts an iteration that was not run, "
-            "and the success rates above include it as a failed attempt."
+            f"VFILC's failed attempts at {f_hi:g} Hz: {kinds} (of {len(vf)}); "
+            f"{failure_term(REFERENCE_FAILURE)} counts an iteration that was not run, and the "
+            "success rates above include it as a failed attempt."
             if (failed.failure == REFERENCE_FAILURE).any()
-            else f"VFILC's failed attempts at {f_hi:g} Hz: {fmt_failures(failed.failure)} "
-            f"(of {len(vf)})."
+            else f"VFILC's failed attempts at {f_hi:g} Hz: {kinds} (of {len(vf)})."
         )
     if why:
         text += "\n\n**What in the run explains it:** " + " ".join(why)
