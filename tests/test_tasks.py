@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from vfilc.core import config
 from vfilc.core.config import (
     DEMO_FREQ_RTOL,
     EPISODE_S,
@@ -269,6 +270,46 @@ def test_frozen_wiping_operator_completes_no_round_trip() -> None:
     run = demos.run_demo("wiping", "h10cm", 0.6, 1, EPISODE_S, amplitude=0.0)
     assert run.env.work_start is not None  # the eraser was held on the surface
     assert run.summary["failure"] == "no_round_trip_15s"
+
+
+def test_a_wipe_counts_only_with_the_eraser_pressed_on_the_surface() -> None:
+    """The same J2 motion is a wipe while the eraser presses, and no round trip in the air."""
+    run = demos.run_demo("wiping", "h15cm", 0.6, 1, EPISODE_S)
+    env, t = run.env, run.frame["t"].to_numpy()
+    trace = run.frame[[f"follower_{j}_q" for j in LEARNED_JOINTS]].to_numpy()
+    assert len(env._working) == len(trace)  # the work rule's flag of every period checked
+    shares = env.working_shares(t, trace)
+    assert shares.size >= 4 and shares.min() > 0.8  # the operator's strokes press throughout
+    assert run.summary["failure"] == "" and env.final_failure(t, trace) == ""
+    after = t >= env.work_start
+    pressed = np.asarray(env._working)
+    # lifted off after the work started: the same motion, no wipe
+    env._working[:] = np.where(after, 0.0, pressed).tolist()
+    assert env.working_shares(t, trace).max() == 0.0
+    assert env.final_failure(t, trace) == "no_round_trip_15s"
+    env.MOTION_WHILE_WORKING = False  # the rule, and nothing else, refuses it
+    assert env.final_failure(t, trace) == ""
+    del env.MOTION_WHILE_WORKING
+    # pressed in a share of every period just above or below the rule's
+    k = np.flatnonzero(after)
+    for share, want in ((config.WORKING_SHARE_MIN + 0.1, ""),
+                        (config.WORKING_SHARE_MIN - 0.1, "no_round_trip_15s")):  # fmt: skip
+        w = np.where(after, 0.0, pressed)
+        period = int(round(config.CONTROL_HZ / 0.6))
+        w[k[(k - k[0]) % period < share * period]] = 1.0
+        env._working[:] = w.tolist()
+        assert env.final_failure(t, trace) == want, share
+
+
+def test_an_autonomous_check_keeps_the_work_rule_of_every_period() -> None:
+    env = tasks.make_task("wiping", "h10cm", mode="autonomous", seed=0)
+    env.reset(0)
+    check = env.period_check(AutonomousController(env.scene))
+    for k in range(5):
+        assert check(k * config.CONTROL_DT, 0) == ""
+    assert env._working == [0.0] * 5  # at home the eraser touches nothing
+    env.reset(1)
+    assert env._working == []
 
 
 @pytest.mark.parametrize(

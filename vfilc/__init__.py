@@ -23,6 +23,7 @@ this table, never one below (``tests/test_layers.py`` fails the build when one d
 | sim | vfilc.sim.tasks | a task's scene by name: ``make_task(task, condition, mode, seed)`` |
 | sim | vfilc.sim.tasks.trajectory | the hand's kinematics and the operator's phase trajectory |
 | sim | vfilc.sim.tasks.kernel | the per-tick task checks, compiled: grasp lock, work, faults |
+| sim | vfilc.sim.tasks.scene | what the scenes build with: sensors, object kinds, seeded noise |
 | sim | vfilc.sim.tasks.base | what every scene shares: placement, grasp, termination, verdict |
 | sim | vfilc.sim.tasks.wiping | the wiping scene: eraser, surface heights, round trips |
 | sim | vfilc.sim.tasks.mixing | the mixing scene: free mortar, grains, spill |

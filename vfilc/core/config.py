@@ -556,6 +556,11 @@ OPERATOR_GRIP_SCALE: float = 2.5
 #: A round trip, mixing or shaking counts only if the measuring joint swings by at least this
 #: much (5-95 % range, rad); encoder dither of a motionless arm has peaks too.
 MIN_MOTION_RAD: float = 0.05
+#: ... and, in wiping, only a round trip during which the eraser pressed the surface (the work
+#: rule's force) for at least this share of its control periods counts as a wipe (issue 21:
+#: the eraser in the air is no wipe).  A share, not every period: the press force may drop
+#: under the rule's 1 N for a few ticks where the stroke turns.
+WORKING_SHARE_MIN: float = 0.5
 
 # --- rollout videos (issue 14, vfilc.media.render) ---
 #: States kept for a video per second of a run, and the videos' frame rate.  It divides

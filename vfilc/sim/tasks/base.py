@@ -21,6 +21,7 @@ from vfilc.core.config import (
     MIN_MOTION_RAD,
     START_JITTER_RAD,
     TASKS,
+    WORKING_SHARE_MIN,
     ConfigError,
     PlantSpec,
     TaskSpec,
@@ -77,9 +78,11 @@ from vfilc.sim.tasks.kernel import (
     TS_RELEASE_T,
     TS_TOPPLE_T,
     TS_WORK_T,
+    TS_WORKING,
     WORK_FORCE,
     task_tick,
 )
+from vfilc.sim.tasks.scene import GEOM, SPACING, SUBTREE, XBODY, contact_sensor, jitter, world
 from vfilc.sim.tasks.trajectory import TaskTrajectory
 
 __all__ = [
@@ -90,11 +93,6 @@ __all__ = [
     "check_condition",
     "FATAL_WARNINGS",
     "SCENE_RADIUS_M",
-    "GEOM",
-    "BODY",
-    "XBODY",
-    "SUBTREE",
-    "SITE",
     "TaskEnv",
     "simulation_fault",
 ]
@@ -102,13 +100,6 @@ __all__ = [
 
 #: ``demo``: leader and follower under bilateral control; ``autonomous``: the follower alone.
 MODES: tuple[str, ...] = ("demo", "autonomous")
-
-
-#: Distance between the two bases (m); the follower stands at y = +SPACING/2.
-SPACING: float = 0.6
-
-
-_BASE_Y = SPACING / 2.0
 
 
 _N = len(LEARNED_JOINTS)
@@ -149,23 +140,6 @@ def check_condition(task: str, value: object, name: str = "condition") -> str:
     return value
 
 
-def _jitter(rng: np.random.Generator, scale: float, n: int | None = None) -> np.ndarray:
-    return scale * np.clip(rng.standard_normal(n), -2.5, 2.5)
-
-
-def _wobble(rng: np.random.Generator) -> list[tuple[float, float, float]]:
-    """A person's slow wander about the metronome: two phase sinusoids (rad, Hz, phase)."""
-    return [
-        (0.05, 0.11, float(rng.uniform(0, 2 * math.pi))),
-        (0.04, 0.07, float(rng.uniform(0, 2 * math.pi))),
-    ]
-
-
-def _world(x: float, y: float, z: float) -> list[float]:
-    """Follower base frame -> world."""
-    return [x, y + _BASE_Y, z]
-
-
 #: MuJoCo's warnings that mean the simulation can no longer be trusted.
 FATAL_WARNINGS: tuple[tuple[str, int], ...] = (
     ("bad_qacc", int(mujoco.mjtWarning.mjWARN_BADQACC)),
@@ -178,49 +152,6 @@ FATAL_WARNINGS: tuple[tuple[str, int], ...] = (
 
 #: A body farther than this from the origin (m) has been flung out of the scene.
 SCENE_RADIUS_M: float = 3.0
-
-
-def _contact_sensor(spec: mujoco.MjSpec, name: str, obj: tuple, ref: tuple | None) -> None:
-    """A MuJoCo contact sensor: number of contacts and their net force (world frame), between
-    ``obj`` and ``ref`` (None: anything)."""
-    extra = {} if ref is None else {"reftype": ref[0], "refname": ref[1]}
-    spec.add_sensor(
-        name=name,
-        type=mujoco.mjtSensor.mjSENS_CONTACT,
-        objtype=obj[0],
-        objname=obj[1],
-        intprm=[3, 3, 1],  # data = found | force, reduce = netforce
-        **extra,
-    )
-
-
-def _frame_sensor(spec: mujoco.MjSpec, name: str, obj: tuple, ref: tuple) -> None:
-    """Position of ``obj`` in the frame of ``ref`` (framepos)."""
-    spec.add_sensor(
-        name=name,
-        type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
-        objtype=obj[0],
-        objname=obj[1],
-        reftype=ref[0],
-        refname=ref[1],
-    )
-
-
-# Object kinds of the sensors: a geom, a body's inertial frame (its centre of mass), a body's
-# own frame, a body's subtree (contact sensors), a site.
-GEOM = mujoco.mjtObj.mjOBJ_GEOM
-
-
-BODY = mujoco.mjtObj.mjOBJ_BODY
-
-
-XBODY = mujoco.mjtObj.mjOBJ_XBODY
-
-
-SUBTREE = mujoco.mjtObj.mjOBJ_XBODY
-
-
-SITE = mujoco.mjtObj.mjOBJ_SITE
 
 
 class TaskEnv:
@@ -255,6 +186,9 @@ class TaskEnv:
     #: failure that ends the attempt when its axis tilts past :attr:`topple_angle`
     TOPPLE_BODY: str = ""
     TOPPLE_FAILURE: str = ""
+    #: whether a period of the motion counts only if the work rule held during it (wiping: a
+    #: round trip is a wipe only with the eraser pressed on the surface; ``final_failure``)
+    MOTION_WHILE_WORKING: bool = False
 
     def __init__(
         self, condition: str, mode: str, seed: int, plant: str | PlantSpec = "full"
@@ -326,7 +260,8 @@ class TaskEnv:
         #: tilt (rad) of TOPPLE_BODY's axis beyond which it has been knocked over (the task's
         #: _setup sets it; the cosine goes to the kernel)
         self.topple_angle = math.pi
-        self._ts = np.zeros(7)
+        self._ts = np.zeros(TS_WORKING + 1)
+        self._working: list[float] = []  # TS_WORKING of every period checked since reset
         self._lock_row = -1
         #: the task kernel's arguments after its state (see :meth:`tick`); the sensors are read
         #: from ``sensordata`` with or without the bus delay (only the gripper angle moves)
@@ -365,13 +300,13 @@ class TaskEnv:
     def _edit_scene(self, spec: mujoco.MjSpec) -> None:
         self._edit(spec)
         for pad in ("a", "b"):
-            _contact_sensor(
+            contact_sensor(
                 spec, f"grasp_pad_{pad}", (GEOM, f"follower_pad_{pad}"), (GEOM, self.HOLD_GEOM)
             )
         # what the lock's load is computed from (lock_load): every contact on the object ...
-        _contact_sensor(spec, "hold_contact", (SUBTREE, self.HOLD_BODY), None)
+        contact_sensor(spec, "hold_contact", (SUBTREE, self.HOLD_BODY), None)
         # ... and those with the hand, whose sum with the lock is what the grasp carries
-        _contact_sensor(spec, "hold_hand", (SUBTREE, self.HOLD_BODY), (SUBTREE, "follower_link7"))
+        contact_sensor(spec, "hold_hand", (SUBTREE, self.HOLD_BODY), (SUBTREE, "follower_link7"))
         if self.HOLD_SLIDE:  # ... and the slide's travel limit
             spec.add_sensor(
                 name="hold_limit",
@@ -453,7 +388,7 @@ class TaskEnv:
         if self.mode == "autonomous":
             # the arm never starts exactly where it did before: a few encoder counts off
             prng = np.random.default_rng([self.seed, 5])
-            start = np.asarray(HOME_POSTURE) + _jitter(prng, START_JITTER_RAD, len(HOME_POSTURE))
+            start = np.asarray(HOME_POSTURE) + jitter(prng, START_JITTER_RAD, len(HOME_POSTURE))
             start[-1] = HOME_POSTURE[-1]  # the gripper starts open, as always
             set_posture(m, d, self.scene.follower, tuple(start))
         rng = np.random.default_rng([self.seed, 4])
@@ -464,6 +399,7 @@ class TaskEnv:
         self._ts[TS_RELEASE_T] = -1.0
         self._ts[TS_WORK_T] = -1.0
         self._ts[TS_TOPPLE_T] = -1.0
+        self._working.clear()
         self.scene.servos.reset()
         self._fault = ""
 
@@ -490,12 +426,13 @@ class TaskEnv:
             return lambda t, onsets: check(t, fo.theta, monitor)
         speed = "speed_limit" in self.spec.failure_criteria
         ts, (a1, a2, a3, a4, a5, a6, a7, a8, a9) = self._ts, self.tick_args
-        dt, handle = controller.params.dt, self.handle
+        dt, handle, working = controller.params.dt, self.handle, self._working.append
 
         def check(t: float, onsets: int) -> str:
             if speed and onsets:
                 return "speed_limit"
             code = task_tick(ts, a1, a2, a3, a4, a5, a6, a7, a8, a9, t + dt)
+            working(ts[TS_WORKING])
             return handle(code) if code else ""
 
         return check
@@ -505,6 +442,7 @@ class TaskEnv:
         that ends the iteration now (``''`` if none): a simulation fault, a lost grasp or
         fingers closed on nothing.  Engages and releases the grasp lock."""
         code = task_tick(self._ts, *self.tick_args, self.data.time)
+        self._working.append(self._ts[TS_WORKING])
         return self.handle(code) if code else ""
 
     def handle(self, code: int) -> str:
@@ -597,7 +535,34 @@ class TaskEnv:
             return no_motion
         lo, hi = np.percentile(window, [5.0, 95.0])
         fm = measure_frequency(window, min_peaks=2)
-        return "" if fm.measurable and hi - lo >= MIN_MOTION_RAD else no_motion
+        if not fm.measurable or hi - lo < MIN_MOTION_RAD:
+            return no_motion
+        if self.MOTION_WHILE_WORKING:
+            shares = self.working_shares(times, x)
+            if not np.any(shares >= WORKING_SHARE_MIN):
+                return no_motion
+        return ""
+
+    def working_shares(self, times: np.ndarray, angles_trace: np.ndarray) -> np.ndarray:
+        """For each full period of the measuring joint after the work started (from one peak
+        of :func:`measure_frequency` to the next), the share of its control periods in which
+        the task's work rule held (wiping: the eraser pressed the surface with more than the
+        rule's force).  Rows of ``angles_trace`` and ``times`` are the episode's control
+        periods since :meth:`reset`, as the episode loop checked them."""
+        x = np.asarray(angles_trace, dtype=float)
+        times = np.asarray(times, dtype=float)
+        working = np.zeros(x.shape[0])
+        kept = np.asarray(self._working[: x.shape[0]], dtype=float)
+        working[: kept.size] = kept
+        if self.work_start is None:
+            return np.empty(0)
+        after = times >= self.work_start
+        fm = measure_frequency(x[after, self._measure_idx], min_peaks=2)
+        if not fm.measurable:
+            return np.empty(0)
+        w = working[after]
+        k = np.rint(fm.peak_times * CONTROL_HZ).astype(int)
+        return np.array([w[a:b].mean() for a, b in zip(k[:-1], k[1:], strict=True)])
 
     def measure(
         self, t: np.ndarray, angles_trace: np.ndarray, t0: float = 0.0
@@ -610,7 +575,7 @@ class TaskEnv:
     def camera(self) -> mujoco.MjvCamera:
         """A free camera looking at the task from the side (for the procedure figures)."""
         cam = mujoco.MjvCamera()
-        cam.lookat[:] = _world(0.30, 0.0, 0.14)
+        cam.lookat[:] = world(0.30, 0.0, 0.14)
         cam.distance, cam.azimuth, cam.elevation = 0.85, 120.0, -18.0
         return cam
 

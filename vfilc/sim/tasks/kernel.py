@@ -20,6 +20,7 @@ __all__ = [
     "TS_WORK_T",
     "TS_WORK_VALUE",
     "TS_TOPPLE_T",
+    "TS_WORKING",
     "K_OK",
     "K_ENGAGE",
     "K_RELEASE",
@@ -65,8 +66,9 @@ __all__ = [
 ]
 
 
-# Rows of a task's bookkeeping state (TaskEnv._ts).
-TS_GRASPED, TS_EVER, TS_LOST, TS_RELEASE_T, TS_WORK_T, TS_WORK_VALUE, TS_TOPPLE_T = range(7)
+# Rows of a task's bookkeeping state (TaskEnv._ts); TS_WORKING: the work rule held this period
+(TS_GRASPED, TS_EVER, TS_LOST, TS_RELEASE_T, TS_WORK_T, TS_WORK_VALUE, TS_TOPPLE_T,
+ TS_WORKING) = range(8)  # fmt: skip
 
 
 # What the kernel returns.
@@ -212,6 +214,7 @@ def task_tick(ts, sd, cfg, thr, xmat, qpos, qvel, qfrc_c, xpos, warn, t):
         working = z < thr[T_WORK_A] and math.sqrt(x * x + y * y) < thr[T_WORK_B]
     else:
         working = sd[adr + 2] > thr[T_WORK_A]
+    ts[TS_WORKING] = 1.0 if working else 0.0
     if ts[TS_WORK_T] < 0.0 and ts[TS_GRASPED] > 0.0 and working:
         ts[TS_WORK_T] = t
     up = cfg[C_UPRIGHT]

@@ -92,18 +92,20 @@ from vfilc.core.config import (
     check_seed,
 )
 from vfilc.sim.tasks.base import (
-    _BASE_Y,
     _GRIP_OPEN,
     _GRIP_SQUEEZE,
-    SITE,
-    XBODY,
     TaskEnv,
-    _frame_sensor,
-    _jitter,
-    _wobble,
-    _world,
 )
 from vfilc.sim.tasks.kernel import WORK_INSIDE
+from vfilc.sim.tasks.scene import (
+    BASE_Y,
+    SITE,
+    XBODY,
+    frame_sensor,
+    jitter,
+    wobble,
+    world,
+)
 from vfilc.sim.tasks.trajectory import _HOME_POSE, Pose, TaskTrajectory
 
 _MORTAR_X = 0.36
@@ -242,7 +244,7 @@ class MixingEnv(TaskEnv):
         spec.option.ls_iterations = 10
         spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC  # module docstring, "Solver"
         stiff = [2.0 * spec.option.timestep, 1.0]  # the stiffest stable contact
-        mortar = spec.worldbody.add_body(name="mortar", pos=_world(_MORTAR_X, 0.0, 0.0))
+        mortar = spec.worldbody.add_body(name="mortar", pos=world(_MORTAR_X, 0.0, 0.0))
         mortar.add_freejoint(name="mortar_free")
         mass, zc, i_side, i_axis = mortar_inertia()
         mortar.explicitinertial = True
@@ -303,9 +305,9 @@ class MixingEnv(TaskEnv):
             conaffinity=1,
         )
         pe.add_site(name="pestle_tip", pos=[0.0, 0.0, 2.0 * _PESTLE_R + _PESTLE_LEN], size=[0.003])
-        _frame_sensor(spec, "work", (SITE, "pestle_tip"), (XBODY, "mortar"))
+        frame_sensor(spec, "work", (SITE, "pestle_tip"), (XBODY, "mortar"))
         for name, radius, grams, mu in self._grains():
-            g = spec.worldbody.add_body(name=name, pos=_world(_MORTAR_X, 0.0, 0.2))
+            g = spec.worldbody.add_body(name=name, pos=world(_MORTAR_X, 0.0, 0.2))
             g.add_freejoint()
             g.add_geom(
                 name=name,
@@ -346,7 +348,7 @@ class MixingEnv(TaskEnv):
 
     def _place(self, rng: np.random.Generator, offset: np.ndarray) -> None:
         d = self.data
-        noise = np.array([*_jitter(rng, 0.002, 2), 0.0])
+        noise = np.array([*jitter(rng, 0.002, 2), 0.0])
         centre = self._mortar_pos0 + noise + offset
         self._mortar_place = centre.copy()
         q = self._mortar_qadr
@@ -369,7 +371,7 @@ class MixingEnv(TaskEnv):
             for i in order[: n - len(pos)]:
                 pos.append((*free[i], z))
             layer += 1
-        p = np.asarray(pos) + np.c_[_jitter(rng, 0.0002, (n, 2)), np.zeros(n)]
+        p = np.asarray(pos) + np.c_[jitter(rng, 0.0002, (n, 2)), np.zeros(n)]
         for k, adr in enumerate(self._grain_qadr):
             d.qpos[adr : adr + 3] = centre + p[k]
             d.qpos[adr + 3 : adr + 7] = (1.0, 0.0, 0.0, 0.0)
@@ -444,13 +446,13 @@ class MixingEnv(TaskEnv):
         """
         f = check_frequency(frequency)
         rng = np.random.default_rng([check_seed(seed), 2])
-        dur = 1.0 + _jitter(rng, 0.1, 3)
+        dur = 1.0 + jitter(rng, 0.1, 3)
         c = self._mortar_place
-        xc, yc = float(c[0]), float(c[1] - _BASE_Y)
-        radius = _MIX_RADIUS * (1.0 + float(_jitter(rng, 0.1)))
+        xc, yc = float(c[0]), float(c[1] - BASE_Y)
+        radius = _MIX_RADIUS * (1.0 + float(jitter(rng, 0.1)))
         # TCP -> tip; the pestle hangs at its slide's lower stop when the fingers close on it
         reach = _PESTLE_Z0 + _PESTLE_TRAVEL + _PESTLE_LEN + 2 * _PESTLE_R - 0.09
-        tip_z = _FLOOR + 0.006 + float(_jitter(rng, 0.001))
+        tip_z = _FLOOR + 0.006 + float(jitter(rng, 0.001))
         above: Pose = (xc, yc, _RIM + reach + 0.03, math.pi, 0.0, _GRIP_OPEN)
         held: Pose = (xc, yc, _RIM + reach + 0.03, math.pi, 0.0, _GRIP_SQUEEZE)
         placed: Pose = (xc, yc, tip_z + reach, math.pi, 0.0, _GRIP_SQUEEZE)
@@ -459,7 +461,7 @@ class MixingEnv(TaskEnv):
             ("grasp", 1.2 * dur[1], held),
             ("press", 1.4 * dur[2], placed),
         ]
-        wobble = _wobble(rng)
+        wander = wobble(rng)
         return TaskTrajectory(
             f,
             _HOME_POSE,
@@ -467,11 +469,11 @@ class MixingEnv(TaskEnv):
             "mix",
             lambda phi: (radius * np.sin(phi), radius * np.cos(phi), 0.0, 0.0, 0.0, 0.0),
             amplitude=amplitude,
-            wobble=wobble,
+            wobble=wander,
         )
 
     def camera(self) -> mujoco.MjvCamera:
         cam = super().camera()
-        cam.lookat[:] = _world(_MORTAR_X - 0.04, 0.0, 0.12)
+        cam.lookat[:] = world(_MORTAR_X - 0.04, 0.0, 0.12)
         cam.distance, cam.elevation = 0.75, -28.0
         return cam

@@ -15,15 +15,17 @@ from vfilc.core.config import (
 from vfilc.sim.tasks.base import (
     _GRIP_OPEN,
     _GRIP_SQUEEZE,
-    BODY,
-    XBODY,
     TaskEnv,
-    _frame_sensor,
-    _jitter,
-    _wobble,
-    _world,
 )
 from vfilc.sim.tasks.kernel import WORK_ABOVE
+from vfilc.sim.tasks.scene import (
+    BODY,
+    XBODY,
+    frame_sensor,
+    jitter,
+    wobble,
+    world,
+)
 from vfilc.sim.tasks.trajectory import _HOME_POSE, Pose, TaskTrajectory
 
 _RACK_X = 0.40
@@ -49,7 +51,7 @@ class ShakingEnv(TaskEnv):
     FRICTIONLESS_GEOMS = ("tube", "rack_base", *(f"rack_wall_{k}" for k in range(4)))
 
     def _edit(self, spec: mujoco.MjSpec) -> None:
-        rack = spec.worldbody.add_body(name="rack", pos=_world(_RACK_X, 0.0, 0.0))
+        rack = spec.worldbody.add_body(name="rack", pos=world(_RACK_X, 0.0, 0.0))
         wood = [0.7, 0.55, 0.35, 1.0]
         rack.add_geom(
             name="rack_base",
@@ -69,7 +71,7 @@ class ShakingEnv(TaskEnv):
                 rgba=wood,
             )
         tube = spec.worldbody.add_body(
-            name="tube", pos=_world(_RACK_X, 0.0, _RACK_BASE + _TUBE_HALF + _TUBE_R)
+            name="tube", pos=world(_RACK_X, 0.0, _RACK_BASE + _TUBE_HALF + _TUBE_R)
         )
         tube.add_freejoint()
         tube.add_geom(
@@ -112,7 +114,7 @@ class ShakingEnv(TaskEnv):
             contype=0,
             conaffinity=0,
         )
-        _frame_sensor(spec, "work", (XBODY, "tube"), (XBODY, "rack"))
+        frame_sensor(spec, "work", (XBODY, "tube"), (XBODY, "rack"))
         spec.add_sensor(
             name="water_acc",
             type=mujoco.mjtSensor.mjSENS_FRAMELINACC,
@@ -146,7 +148,7 @@ class ShakingEnv(TaskEnv):
 
     def _place(self, rng: np.random.Generator, offset: np.ndarray) -> None:
         m, d = self.model, self.data
-        noise = np.array([*_jitter(rng, 0.002, 2), 0.0])
+        noise = np.array([*jitter(rng, 0.002, 2), 0.0])
         m.body_pos[self._rack_body] = self._rack_pos0 + noise + offset
         q = self._tube_q
         d.qpos[q : q + 3] = m.body_pos[self._rack_body] + (0, 0, _RACK_BASE + _TUBE_HALF + _TUBE_R)
@@ -198,13 +200,13 @@ class ShakingEnv(TaskEnv):
         grasp, pull it out of the rack, then shake by rolling J7 ±0.3 rad (±10 %)."""
         f = check_frequency(frequency)
         rng = np.random.default_rng([check_seed(seed), 3])
-        dur = 1.0 + _jitter(rng, 0.1, 4)
+        dur = 1.0 + jitter(rng, 0.1, 4)
         # the operator aims at where the tube stands in the nominal set-up: a rack moved by
         # ``object_offset`` makes the grasp miss
         xt, yt = float(_RACK_X), 0.0
-        z = _GRASP_Z + float(_jitter(rng, 0.003))
+        z = _GRASP_Z + float(jitter(rng, 0.003))
         roll = math.pi / 2.0
-        swing = _SHAKE_AMPLITUDE * (1.0 + float(_jitter(rng, 0.1)))
+        swing = _SHAKE_AMPLITUDE * (1.0 + float(jitter(rng, 0.1)))
         pre: Pose = (xt - 0.07, yt, z, math.pi / 2.0, roll, _GRIP_OPEN)
         at: Pose = (xt, yt, z, math.pi / 2.0, roll, _GRIP_OPEN)
         held: Pose = (xt, yt, z, math.pi / 2.0, roll, _GRIP_SQUEEZE)
@@ -215,7 +217,7 @@ class ShakingEnv(TaskEnv):
             ("grasp", 1.2 * dur[2], held),
             ("pull", 1.4 * dur[3], out),
         ]
-        wobble = _wobble(rng)
+        wander = wobble(rng)
         return TaskTrajectory(
             f,
             _HOME_POSE,
@@ -224,11 +226,11 @@ class ShakingEnv(TaskEnv):
             lambda phi: (0.0, 0.0, 0.0, 0.0, swing * np.sin(phi), 0.0),
             amplitude=amplitude,
             ramp_s=0.5,
-            wobble=wobble,
+            wobble=wander,
         )
 
     def camera(self) -> mujoco.MjvCamera:
         cam = super().camera()
-        cam.lookat[:] = _world(0.36, 0.0, 0.16)
+        cam.lookat[:] = world(0.36, 0.0, 0.16)
         cam.distance = 0.7
         return cam

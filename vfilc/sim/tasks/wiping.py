@@ -16,15 +16,17 @@ from vfilc.core.config import (
 from vfilc.sim.tasks.base import (
     _GRIP_OPEN,
     _GRIP_SQUEEZE,
-    GEOM,
-    SUBTREE,
     TaskEnv,
-    _contact_sensor,
-    _jitter,
-    _wobble,
-    _world,
 )
 from vfilc.sim.tasks.kernel import TS_WORK_VALUE, WORK_FORCE
+from vfilc.sim.tasks.scene import (
+    GEOM,
+    SUBTREE,
+    contact_sensor,
+    jitter,
+    wobble,
+    world,
+)
 from vfilc.sim.tasks.trajectory import _HOME_POSE, Pose, TaskTrajectory
 
 _SURF_X = 0.36  #: centre of the wiping surface and of the strokes
@@ -45,11 +47,13 @@ class WipingEnv(TaskEnv):
     HOLD_SLIDE = "eraser_slide"
     #: the work starts once the held eraser presses the surface with more than 1 N
     WORK_RULE = (WORK_FORCE, 1.0, 0.0)
+    #: a round trip counts only while the eraser presses the surface (``WORKING_SHARE_MIN``)
+    MOTION_WHILE_WORKING = True
     FRICTIONLESS_GEOMS = ("wipe_surface", "eraser", "eraser_sole")
 
     def _edit(self, spec: mujoco.MjSpec) -> None:
         top = WIPING_SURFACE_TOP[self.condition]
-        surf = spec.worldbody.add_body(name="wipe_surface", pos=_world(_SURF_X, 0.0, 0.0))
+        surf = spec.worldbody.add_body(name="wipe_surface", pos=world(_SURF_X, 0.0, 0.0))
         surf.add_geom(
             name="wipe_surface",
             type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -94,7 +98,7 @@ class WipingEnv(TaskEnv):
             conaffinity=1,
         )
         # the press: normal force between the eraser (with its sole) and the surface
-        _contact_sensor(spec, "work", (SUBTREE, "eraser"), (GEOM, "wipe_surface"))
+        contact_sensor(spec, "work", (SUBTREE, "eraser"), (GEOM, "wipe_surface"))
 
     def _setup(self) -> None:
         m = self.model
@@ -104,7 +108,7 @@ class WipingEnv(TaskEnv):
         self._slide_q = int(m.jnt_qposadr[j])
 
     def _place(self, rng: np.random.Generator, offset: np.ndarray) -> None:
-        noise = np.array([*_jitter(rng, 0.003, 2), 0.0])
+        noise = np.array([*jitter(rng, 0.003, 2), 0.0])
         self.model.body_pos[self._surf_body] = self._surf_pos0 + noise + offset
         self.data.qpos[self._slide_q] = _ERASER_TRAVEL
 
@@ -113,7 +117,7 @@ class WipingEnv(TaskEnv):
 
     def camera(self) -> mujoco.MjvCamera:
         cam = super().camera()
-        cam.lookat[:] = _world(_SURF_X - 0.03, 0.0, WIPING_SURFACE_TOP[self.condition] + 0.06)
+        cam.lookat[:] = world(_SURF_X - 0.03, 0.0, WIPING_SURFACE_TOP[self.condition] + 0.06)
         cam.distance = 0.7
         return cam
 
@@ -133,11 +137,11 @@ class WipingEnv(TaskEnv):
         """
         f = check_frequency(frequency)
         rng = np.random.default_rng([check_seed(seed), 1])
-        dur = 1.0 + _jitter(rng, 0.1, 3)
+        dur = 1.0 + jitter(rng, 0.1, 3)
         top = WIPING_SURFACE_TOP[self.condition]
-        xc = _SURF_X + float(_jitter(rng, 0.005))
-        depth = _PRESS_DEPTH + float(_jitter(rng, 0.002))
-        stroke = _WIPE_HALF_STROKE * (1.0 + float(_jitter(rng, 0.1)))
+        xc = _SURF_X + float(jitter(rng, 0.005))
+        depth = _PRESS_DEPTH + float(jitter(rng, 0.002))
+        stroke = _WIPE_HALF_STROKE * (1.0 + float(jitter(rng, 0.1)))
         # Up to where the highest surface would stop the eraser the operator moves the same in
         # every condition: the follower's proprioception cannot tell the surfaces apart before
         # contact, so demonstrations that differed there would teach the model the mean of the
@@ -151,7 +155,7 @@ class WipingEnv(TaskEnv):
         if top < highest:
             keys.append(("lower", 1.2 * dur[1] * (highest - top) / (0.035 + depth), down))
         keys.append(("grasp", 1.2 * dur[2], held))
-        wobble = _wobble(rng)
+        wander = wobble(rng)
         return TaskTrajectory(
             f,
             _HOME_POSE,
@@ -159,5 +163,5 @@ class WipingEnv(TaskEnv):
             "wipe",
             lambda phi: (stroke * np.sin(phi), 0.0, 0.0, 0.0, 0.0, 0.0),
             amplitude=amplitude,
-            wobble=wobble,
+            wobble=wander,
         )
