@@ -259,3 +259,23 @@ def test_a_settings_interval_does_not_depend_on_the_other_tasks_in_the_tables():
         pd.testing.assert_frame_equal(a["wiping"], b["wiping"])
     # and the draws do resample: not every draw is the table itself
     assert any(not d["wiping"].equals(alone[0]["wiping"]) for d in alone[1:])
+
+
+def test_a_rate_no_draw_can_vary_gets_the_exact_interval_and_a_design_count_none():
+    """All 7 VFILC attempts of a table failing none: the bootstrap over trials would say
+    [100, 100]; the exact binomial bound for 7 of 7 is 0.025 ** (1 / 7).  With a failure the
+    bootstrap's interval stands.  The total of successful iterations carries no interval."""
+    ok = wiping_table()
+    ok = ok[ok.failure == ""]
+    out = compare({"wiping": ok}, n_boot=50).set_index(["task", "setting", "metric"])
+    r = out.loc[("wiping", "all VFILC", "success rate")]
+    n = int((ok.method == "vfilc").sum())
+    assert r.ours == 100.0 and r.ci_high == 100.0
+    assert r.ci_low == pytest.approx(100 * 0.025 ** (1 / n))
+    assert f"{n} of {n} attempts succeeded; interval: Clopper-Pearson" in r.basis
+    total = out.loc[("all", "VFILC", "successful iterations in total")]
+    assert total.ours == n and math.isnan(total.ci_low) and math.isnan(total.ci_high)
+    mixed = compare({"wiping": wiping_table()}, n_boot=50).set_index(["task", "setting", "metric"])
+    m = mixed.loc[("wiping", "all VFILC", "success rate")]
+    assert m.ours == pytest.approx(100 * 6 / 7) and "Clopper" not in m.basis
+    assert m.ci_low < m.ours <= m.ci_high  # the bootstrap's, from the draws

@@ -21,6 +21,9 @@ the trials of every setting (task, method, condition, command, gain set) are dra
 replacement, each with all its attempts, and the number is computed again on the draw; a
 reduction from iteration 1 stays paired, since a trial's first and last iterations are drawn
 together.  The draws come from a fixed seed, so the interval is as reproducible as the number.
+Two exceptions: a success rate of 0 or 100 %, which no draw can vary, carries the exact
+binomial interval over its attempts (Clopper-Pearson; :func:`vfilc.runs.measures.rate`), and
+the count of successful iterations in total, which the design fixes more than the run, none.
 """
 
 from __future__ import annotations
@@ -196,7 +199,8 @@ def _total(tables: Mapping[str, pd.DataFrame]) -> Ours:
     if not tables:
         return na("no results")
     n = sum(int(_v(t)["success"].sum()) for t in tables.values())
-    return Ours(float(n), f"over the {len(tables)} tasks' VFILC trials we ran")
+    # how many iterations succeed is mostly the design's (trials x iterations): no interval
+    return Ours(float(n), f"over the {len(tables)} tasks' VFILC trials we ran", resample=False)
 
 
 _SETTING = ["method", "condition", "f_cmd", "gain_set"]
@@ -301,11 +305,12 @@ def compare(tables: Mapping[str, pd.DataFrame], n_boot: int = N_BOOT) -> pd.Data
         p = float(row.value)
         paper_rate.append(100.0 * p / (p + o.before) if o.before and p >= 0 else math.nan)
         ours_rate.append(o.rate if o.before else math.nan)
-        lo, hi = (
-            _interval([rule(d).value for d in draws])
-            if draws and math.isfinite(o.value)
-            else (math.nan, math.nan)
-        )
+        if o.interval is not None and draws:
+            lo, hi = o.interval
+        elif draws and o.resample and math.isfinite(o.value):
+            lo, hi = _interval([rule(d).value for d in draws])
+        else:
+            lo, hi = math.nan, math.nan
         lows.append(lo)
         highs.append(hi)
     out = paper.rename(columns={"value": "paper"}).copy()

@@ -57,6 +57,12 @@ class Ours:
     basis: str
     rate: float = math.nan
     before: int = 0
+    #: the 95 % interval where resampling trials cannot give one (a rate of 0 or 100 %: every
+    #: draw is the same); ``None``: the bootstrap's
+    interval: tuple[float, float] | None = None
+    #: False for a number the design fixes more than the run (a count of iterations): no
+    #: interval at all
+    resample: bool = True
 
 
 def na(reason: str) -> Ours:
@@ -181,10 +187,19 @@ def against_baseline(vf: pd.DataFrame, nv: pd.DataFrame) -> Ours:
 
 
 def rate(df: pd.DataFrame) -> Ours:
+    """The success rate (%) of ``df``'s attempts.  Where all succeeded or all failed, every
+    resampled draw of trials gives the same rate, so the interval is the exact binomial one
+    over the attempts (Clopper-Pearson, 95 %), and the basis says so."""
     if df.empty:
         return na("no such attempts")
-    ok = int(df["success"].astype(bool).sum())
-    return Ours(100.0 * ok / len(df), f"{ok} of {len(df)} attempts succeeded")
+    n, ok = len(df), int(df["success"].astype(bool).sum())
+    basis = f"{ok} of {n} attempts succeeded"
+    if ok not in (0, n):
+        return Ours(100.0 * ok / n, basis)
+    edge = 100.0 * 0.025 ** (1.0 / n)  # the exact bound where none (or all) of n failed
+    interval = (edge, 100.0) if ok == n else (0.0, 100.0 - edge)
+    return Ours(100.0 * ok / n, basis + "; interval: Clopper-Pearson over the attempts",
+                interval=interval)  # fmt: skip
 
 
 def f_res_at(df: pd.DataFrame, which: str) -> Ours:
