@@ -140,6 +140,45 @@ def test_stability_agreement_counts_definite_predictions_that_match():
     )
 
 
+def test_a_measured_decay_is_the_integral_laws_radius_on_a_linear_plant():
+    """A pure integral law on a noise-free linear plant: e_{i+1} = (1 - s Ki) e_i, so the
+    measured decay is 1 - 0.6 * 0.5 = 0.7 at every command, the same as rho; the agreement
+    paragraph says so, point by point."""
+    integral = Gains(0.0, 0.5, 0.0)
+    grid = extrapolation_grid(_linear_plant(0.6, 0.1, 0.0, 3), GRID, 2, 6, gains=integral)
+    attempts, _ = extrapolation_curves({"wiping": grid})
+    pts = operating_points(attempts, {"integral": integral}, observed="integral")
+    np.testing.assert_allclose(pts.decay, 0.7, atol=1e-9)
+    np.testing.assert_allclose(pts.rho, 0.7, atol=1e-9)
+    np.testing.assert_allclose(pts[["decay_low", "decay_high"]], 0.7, atol=1e-9)
+    text = stability_agreement(pts, "integral")
+    n = len(pts)
+    assert f"was measured at {n} points; at {n} of them the trials give an interval, and rho " \
+        f"lies inside it at {n}." in text  # fmt: skip
+    assert "wiping 0.5 Hz 0.70 [0.70, 0.70] against 0.70" in text
+
+
+def test_observed_decay_by_hand():
+    from vfilc.ilc.stability import observed_decay
+
+    rows = [(t, i, a * (-0.6) ** i) for t, a in ((0, 0.4), (1, -0.2)) for i in range(1, 6)]
+    errs = pd.DataFrame(rows, columns=["trial", "iteration", "error"])
+    d = observed_decay(errs, 0.0)
+    assert d.rate == pytest.approx(0.6) and d.n_trials == 2 and d.n_points == 10
+    assert d.low == pytest.approx(0.6) and d.high == pytest.approx(0.6)
+    # errors at the noise floor say nothing of the decay: left out, the rate is unchanged
+    floor = pd.concat([errs, pd.DataFrame({"trial": [0, 0], "iteration": [6, 7],
+                                           "error": [0.001, -0.001]})])  # fmt: skip
+    assert observed_decay(floor, 0.001).rate == pytest.approx(0.6)
+    assert observed_decay(floor, 0.0).rate != pytest.approx(0.6)
+    # one trial: a rate, no interval; one iteration per trial: nothing to fit
+    one = observed_decay(errs[errs.trial == 0], 0.0)
+    assert one.rate == pytest.approx(0.6) and np.isnan(one.low)
+    assert np.isnan(observed_decay(errs[errs.iteration == 1], 0.0).rate)
+    with pytest.raises(ConfigError, match="n_boot"):
+        observed_decay(errs, 0.0, n_boot=-1)
+
+
 # --- the extrapolation curve -------------------------------------------------------------
 
 

@@ -40,7 +40,7 @@ from vfilc.book.plots import describe_counts
 from vfilc.book.report import fixed_reference_noise, fmt_failures, measured_slope
 from vfilc.core.config import DATA_DIR, GAIN_SETS, TASKS, ConfigError, Gains, check_task
 from vfilc.ilc.extrapolation import STAGES, extrapolation_summary, following_range
-from vfilc.ilc.stability import classify_convergence, predict_convergence
+from vfilc.ilc.stability import classify_convergence, observed_decay, predict_convergence
 from vfilc.runs.beyond import cycle_periods, local_slopes
 
 __all__ = [
@@ -469,7 +469,9 @@ def operating_points(
     the gain set the curve's trials ran (its rows alone carry what they did,
     :func:`vfilc.ilc.stability.classify_convergence` over their iterations with the slope
     fit's residual as the noise; NaN on the other rows, and where fewer than three iterations
-    succeeded).
+    succeeded), and the error's measured decay per iteration with its interval over trials
+    (``decay``, ``decay_low``, ``decay_high``: :func:`vfilc.ilc.stability.observed_decay`),
+    the number to set beside ``rho``.
 
     ``attempts``: :func:`extrapolation_curves`'s, with its ``task`` column.
     """
@@ -485,7 +487,9 @@ def operating_points(
             d = vf[vf.f_cmd == r.f_cmd]
             errs = d.assign(error=d.f_cmd - d.f_res)[["trial", "iteration", "error"]]
             obs = classify_convergence(errs, r.noise_hz) if errs.iteration.nunique() >= 3 else None
+            dec = observed_decay(errs, r.noise_hz) if len(errs) else None
             for g, gains in gain_sets.items():
+                mine = dec is not None and g == observed
                 pred = predict_convergence(r.slope, gains, slope_se=r.slope_se)
                 rows.append(
                     {
@@ -497,6 +501,9 @@ def operating_points(
                         "rho": pred.rho,
                         "predicted": pred.verdict,
                         "observed": obs.verdict if (obs and g == observed) else np.nan,
+                        "decay": dec.rate if mine else np.nan,
+                        "decay_low": dec.low if mine else np.nan,
+                        "decay_high": dec.high if mine else np.nan,
                     }
                 )
     return pd.DataFrame(rows)
@@ -552,9 +559,36 @@ def stability_agreement(points: pd.DataFrame, gain_set: str = "basic") -> str:
     b = points[(points["gain set"] == gain_set) & points.observed.notna()]
     scored = b[b.predicted != "uncertain"]
     agree = ((scored.predicted == "converges") == (scored.observed == "converged")).sum()
-    return (
+    text = (
         f"With the {gain_set} gains, {len(b)} operating points have an observation; "
         f"{len(scored)} of them a definite prediction, and prediction and observation agree on "
         f"{agree}. {_lie(int((b.predicted == 'uncertain').sum()))} within two standard errors of "
         "the stability limit (predicted *uncertain*)."
+    )
+    if "decay" not in points.columns:
+        return text
+    g = points[points["gain set"] == gain_set]
+    meas = g[np.isfinite(g.decay.astype(float))]
+    if meas.empty:
+        return text + " At no point could the error's decay per iteration be measured."
+    each = []
+    for r in meas.itertuples():
+        iv = f" [{r.decay_low:.2f}, {r.decay_high:.2f}]" if math.isfinite(r.decay_low) else ""
+        each.append(f"{r.task} {r.f_cmd:g} Hz {r.decay:.2f}{iv} against {r.rho:.2f}")
+    with_iv = meas[np.isfinite(meas.decay_low.astype(float))]
+    eps = 1e-9  # rounding: an exact decay and its rho differ in their last bits
+    inside = int(((with_iv.rho >= with_iv.decay_low - eps)
+                  & (with_iv.rho <= with_iv.decay_high + eps)).sum())  # fmt: skip
+    tested = (
+        f"; at {len(with_iv)} of them the trials give an interval, and rho lies inside it at "
+        f"{inside}"
+        if len(with_iv)
+        else "; no point rests on the two or more trials an interval needs"
+    )
+    return (
+        text + " Tested against the theory's own number, the spectral radius rho: the error's "
+        "decay per iteration (a line through log |error| over the iterations, errors above "
+        f"twice the plant's noise) was measured at {len(meas)} "
+        f"{'point' if len(meas) == 1 else 'points'}{tested}. Measured [95 % interval over "
+        "trials] against rho: " + "; ".join(each) + "."
     )

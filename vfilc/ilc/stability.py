@@ -7,7 +7,8 @@ tabulates its spectral radius over a gain scale ``c`` (gains ``c`` times a
 base set) and ``s``; :func:`predict_convergence` says what the linear theory
 expects at one operating point, allowing for the slope's standard error;
 :func:`classify_convergence` says what a table of per-iteration errors from
-real trials did, by a rule that does not use the theory.
+real trials did, by a rule that does not use the theory, and :func:`observed_decay` measures
+the one number the theory predicts, the error's decay per iteration, with an interval.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ __all__ = [
     "Observation",
     "OBSERVED",
     "classify_convergence",
+    "Decay",
+    "observed_decay",
 ]
 
 
@@ -230,3 +233,66 @@ def classify_convergence(
     else:
         verdict = "not_settled"
     return Observation(verdict, rms_early, rms_late, flip, tol, k, int(d["trial"].nunique()))
+
+
+@dataclass(frozen=True)
+class Decay:
+    """The error's observed decay per iteration (:func:`observed_decay`)."""
+
+    rate: float  #: |e| shrinks by this factor per iteration (NaN: not measurable)
+    low: float  #: 95 % bootstrap interval over trials (NaN where no draw could fit)
+    high: float
+    n_points: int  #: iterations the fit used, over all trials
+    n_trials: int  #: trials with at least two of them
+
+
+def observed_decay(
+    errors: pd.DataFrame,
+    noise_hz: float,
+    *,
+    k_noise: float = 2.0,
+    n_boot: int = 400,
+    seed: int = 0,
+) -> Decay:
+    """The per-iteration factor by which trials' errors shrank, to set beside the predicted
+    spectral radius: ``log|e|`` against the iteration, one least-squares line per trial with
+    a slope common to all (each trial its own level), and ``rate = exp(slope)``.
+
+    Only errors above ``k_noise * noise_hz`` enter: below it the decay cannot be read, the
+    error having reached the plant's noise.  A trial needs two such iterations.  The interval
+    draws the trials with replacement (``n_boot`` draws, ``seed``).  Near a linear plant the
+    error goes as ``rho ** i``, so a rate whose interval excludes ``rho`` departs from the
+    prediction; ``errors`` as :func:`classify_convergence` reads them.
+    """
+    need = {"trial", "iteration", "error"}
+    if not isinstance(errors, pd.DataFrame) or need - set(errors.columns):
+        raise ConfigError(f"errors must be a DataFrame with the columns {sorted(need)}")
+    floor = _finite(k_noise, "k_noise") * _finite(noise_hz, "noise_hz")
+    if floor < 0:
+        raise ConfigError(f"noise_hz and k_noise must be >= 0, got {noise_hz!r}, {k_noise!r}")
+    if isinstance(n_boot, bool) or not isinstance(n_boot, int) or n_boot < 0:
+        raise ConfigError(f"n_boot must be an integer >= 0, got {n_boot!r}")
+    e = errors["error"].to_numpy(dtype=float)
+    d = errors[np.isfinite(e) & (np.abs(e) > floor)]
+    trials = []
+    for _, tr in d.groupby("trial", sort=True):
+        if tr["iteration"].nunique() >= 2:
+            x = tr["iteration"].to_numpy(dtype=float)
+            trials.append((x - x.mean(), np.log(np.abs(tr["error"].to_numpy(dtype=float)))))
+    if not trials:
+        return Decay(math.nan, math.nan, math.nan, 0, 0)
+
+    def slope(group: Sequence[tuple[np.ndarray, np.ndarray]]) -> float:
+        sxx = sum(float(x @ x) for x, _ in group)
+        return sum(float(x @ (y - y.mean())) for x, y in group) / sxx if sxx > 0 else math.nan
+
+    rate = math.exp(slope(trials))
+    lo = hi = math.nan
+    if n_boot and len(trials) > 1:
+        rng = np.random.default_rng(seed)
+        draws = [slope([trials[i] for i in rng.integers(0, len(trials), len(trials))])
+                 for _ in range(n_boot)]  # fmt: skip
+        v = np.exp([b for b in draws if math.isfinite(b)])
+        if v.size:
+            lo, hi = (float(q) for q in np.percentile(v, [2.5, 97.5]))
+    return Decay(rate, lo, hi, sum(x.size for x, _ in trials), len(trials))
