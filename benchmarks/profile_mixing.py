@@ -1,5 +1,9 @@
 """Where the mixing scene's ``mj_step`` spends its time, and what may be cut (issue 17, item 4).
 
+Its measurements chose the one cut the package took: the mixing scene now disables MuJoCo's
+midphase itself (``MixingEnv._edit``), so ``base`` is that scene and the ``no_midphase`` cut
+no longer changes it; the README gives the numbers measured before.
+
 ``python benchmarks/profile_mixing.py [--seed 1] [--duration 12] [--reps 5]`` runs one
 demonstration (``vfilc.runs.demos.run_demo``) of each condition at 0.5 and 1.0 Hz and
 prints, for each:

@@ -243,6 +243,11 @@ class MixingEnv(TaskEnv):
         spec.option.iterations = 30
         spec.option.ls_iterations = 10
         spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC  # module docstring, "Solver"
+        # the mortar is one body of 38 boxes and cylinders: testing their bounding boxes
+        # directly is cheaper than the midphase's tree, and finds the same contacts
+        # (benchmarks/profile_mixing.py: the same demonstrations to the last digit, the bare
+        # step 0.88-0.93 of its time)
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_MIDPHASE
         stiff = [2.0 * spec.option.timestep, 1.0]  # the stiffest stable contact
         mortar = spec.worldbody.add_body(name="mortar", pos=world(_MORTAR_X, 0.0, 0.0))
         mortar.add_freejoint(name="mortar_free")
