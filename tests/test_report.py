@@ -313,3 +313,23 @@ def test_a_failure_kind_in_prose_links_to_its_glossary_entry():
     assert fmt_failures(kinds) == "grasp_lost 2, speed_limit 1"  # tables keep the codes
     assert fmt_failures(kinds, terms=True) == "{term}`grasp_lost` 2, {term}`speed_limit` 1"
     assert fmt_failures([], terms=True) == "none"
+
+
+def test_an_attempt_far_above_the_command_is_said_to_have_pressed_in_wiping_only():
+    """An attempt measured above twice the extrapolated command is explained by the criterion
+    that passed it: in wiping, a round trip with the eraser pressed on the surface."""
+    from vfilc.book.report import departures
+
+    t = _table(0.7).assign(f_cmd=1.4)
+    k = t.index[(t.method == "vfilc") & t.success.astype(bool)][0]
+    t.loc[k, "f_res"] = 3.1
+    cmp = _cmp(("all VFILC", "low rate", 90.0, 20.0, "%"))
+    text = departures("wiping", cmp, t)
+    assert "1 successful attempt was measured above 2.8 Hz (up to 3.10 Hz" in text
+    assert (
+        "periodic motion, with the eraser pressing the surface in at least 50 % of a round "
+        "trip, and it is kept as measured; it came before its trial's last iteration" in text
+    )
+    text = departures("shaking", cmp.assign(task="shaking"), t.assign(f_cmd=2.0).replace(
+        {"f_res": {3.1: 4.5}}))  # fmt: skip
+    assert "measured above 4 Hz" in text and "eraser" not in text

@@ -527,12 +527,27 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
         if len(wild):
             n, before = len(wild), int((wild.iteration < wild.n_iterations).sum())
             was = "successful attempt was" if n == 1 else "successful attempts were"
+            lowered = "so equation 1 set the next reference far below the command"
+            if n > 1:
+                after = f"{before} of them came before their trial's last iteration, {lowered}"
+            elif before:
+                after = f"it came before its trial's last iteration, {lowered}"
+            else:
+                after = "it was its trial's last iteration"
+            from vfilc.core.config import WORKING_SHARE_MIN
+            from vfilc.sim.tasks import WipingEnv
+
+            pressed = (
+                ", with the eraser pressing the surface in at least "
+                f"{100 * WORKING_SHARE_MIN:.0f} % of a round trip"
+                if spec.name == WipingEnv.task and WipingEnv.MOTION_WHILE_WORKING
+                else ""
+            )
             why.append(
                 f"{n} {was} measured above {2 * f_hi:g} Hz (up to {wild.f_res.max():.2f} Hz, "
                 "more than twice the fastest command): the task's criterion counted their "
-                "motion of the measuring joint as its periodic motion, and they are kept as "
-                f"measured; {before} of them came before their trial's last iteration, so "
-                "equation 1 set the next reference far below the command."
+                f"motion of the measuring joint as its periodic motion{pressed}, and "
+                f"{'it is' if n == 1 else 'they are'} kept as measured; {after}."
             )
     if "spillage_g" in table.columns:
         per = table.groupby(["method", "condition", "f_cmd", "trial"]).spillage_g.sum()
