@@ -275,6 +275,9 @@ def test_a_rate_no_draw_can_vary_gets_the_exact_interval_and_a_design_count_none
     assert f"{n} of {n} attempts succeeded; interval: Clopper-Pearson" in r.basis
     total = out.loc[("all", "VFILC", "successful iterations in total")]
     assert total.ours == n and math.isnan(total.ci_low) and math.isnan(total.ci_high)
+    # a count every draw gives alike (no non-VFIL attempt failed): no "0 [0, 0]"
+    none = out.loc[("wiping", "non-VFIL", "failed iterations")]
+    assert none.ours == 0 and math.isnan(none.ci_low) and math.isnan(none.ci_high)
     mixed = compare({"wiping": wiping_table()}, n_boot=50).set_index(["task", "setting", "metric"])
     m = mixed.loc[("wiping", "all VFILC", "success rate")]
     assert m.ours == pytest.approx(100 * 6 / 7) and "Clopper" not in m.basis

@@ -23,7 +23,8 @@ reduction from iteration 1 stays paired, since a trial's first and last iteratio
 together.  The draws come from a fixed seed, so the interval is as reproducible as the number.
 Two exceptions: a success rate of 0 or 100 %, which no draw can vary, carries the exact
 binomial interval over its attempts (Clopper-Pearson; :func:`vfilc.runs.measures.rate`), and
-the count of successful iterations in total, which the design fixes more than the run, none.
+the count of successful iterations in total, which the design fixes more than the run, none,
+nor a count that every draw gives alike (no failure of a kind in any trial).
 """
 
 from __future__ import annotations
@@ -309,6 +310,8 @@ def compare(tables: Mapping[str, pd.DataFrame], n_boot: int = N_BOOT) -> pd.Data
             lo, hi = o.interval
         elif draws and o.resample and math.isfinite(o.value):
             lo, hi = _interval([rule(d).value for d in draws])
+            if row.unit == "count" and lo == hi:  # every draw the same count: no interval
+                lo, hi = math.nan, math.nan
         else:
             lo, hi = math.nan, math.nan
         lows.append(lo)
