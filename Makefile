@@ -4,8 +4,9 @@
 #   make reproduce WORKERS=2  worker processes for the sweeps (default 2)
 #   make reproduce ADDRESS=tcp://host:8786  run the sweeps on a Dask cluster
 #   make test                 lint, format check and the test suite
-#   make system-deps          EGL/Mesa for the videos (apt-get, as root, where missing)
+#   make system-deps          EGL/Mesa for the videos, Chromium for check-book (apt-get, as root)
 #   make book                 rebuild the book from the executed chapters
+#   make check-book           the built book in headless Chromium: clean consoles, videos play
 #   make lab                  JupyterLab on the source notebooks (LAB_ARGS="--port=9999" adds options)
 # Targets set themselves up: the first one creates .venv from requirements.txt.
 
@@ -21,7 +22,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.vfilc-installed
 export PYTHONHASHSEED := 0
 
-.PHONY: all reproduce chapters book test lint lab clean freeze strip bench setup system-deps
+.PHONY: all reproduce chapters book check-book test lint lab clean freeze strip bench setup system-deps
 
 all: reproduce
 
@@ -52,6 +53,11 @@ chapters: $(STAMP)
 
 book: $(STAMP)
 	$(BIN)/python -m vfilc.book.reproduce book
+
+# every page of the built book opened in Debian's headless Chromium (make system-deps): no
+# console error or warning, no script fetched twice, math typeset, every video playing
+check-book: $(STAMP)
+	$(BIN)/python -m vfilc.book.browser book/_build/html
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

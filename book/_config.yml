@@ -20,6 +20,8 @@ parse:
     - amsmath
 
 html:
+  # the browser asks every page for an icon; without one the console shows a 404
+  favicon: _static/favicon.svg
   use_issues_button: false
   use_repository_button: false
   home_page_in_navbar: true

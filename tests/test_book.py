@@ -177,6 +177,19 @@ def test_vendored_mathjax_is_not_loaded_as_plain_scripts():
     assert config.html_js_files == ["custom.js", ("other.js", {"defer": "defer"})]
 
 
+def test_the_theme_gets_a_default_mode_and_a_readers_setting_is_kept():
+    from types import SimpleNamespace
+
+    from vfilc.book.sphinxext import light_mode_by_default
+
+    config = SimpleNamespace(html_context={"other": 1})
+    light_mode_by_default(None, config)
+    assert config.html_context == {"other": 1, "default_mode": "light"}
+    config = SimpleNamespace(html_context={"default_mode": "dark"})
+    light_mode_by_default(None, config)
+    assert config.html_context == {"default_mode": "dark"}
+
+
 def test_each_script_is_kept_once_per_page():
     from sphinx.builders.html._assets import _JavaScript
 

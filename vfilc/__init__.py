@@ -58,7 +58,8 @@ this table, never one below (``tests/test_layers.py`` fails the build when one d
 | book | vfilc.book.videos | videos published beside their pages, and the pages' videos checked |
 | book | vfilc.book.tables | tables as the chapters show them: no row numbers, n/a, rounded |
 | book | vfilc.book.pages | the built pages checked: scripts once, no machine path, no NaN |
-| book | vfilc.book.sphinxext | the book's Sphinx hooks: each script once, alt text from captions |
+| book | vfilc.book.browser | the built book in headless Chromium: clean consoles, videos play |
+| book | vfilc.book.sphinxext | Sphinx hooks: each script once, a default colour mode, alt text |
 | book | vfilc.book.reproduce | notebooks through papermill, then the book (the CLI) |
 """
 

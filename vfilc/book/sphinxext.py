@@ -10,6 +10,9 @@
   started (sphinx-thebe's ``THEBE_JS_URL``, sphinx-togglebutton's ``togglebuttonSelector``)
   to a page twice, once as filename ``None`` and once as ``''``; a ``const`` declared twice is
   a console error.  :func:`unique_scripts` keeps the first of each.
+* **A default colour mode.**  :func:`light_mode_by_default` sets the theme's
+  ``default_mode`` (an ``html_context`` value), without which its script logs a console
+  error on a reader's first visit.
 * **Alt text.**  A glued figure's image gets no alt text, so Sphinx writes its file name.
   :func:`figure_alt_text` gives every figure image without one the first sentence of its
   caption, which says what the figure shows.
@@ -20,7 +23,14 @@ from __future__ import annotations
 import re
 from typing import Any
 
-__all__ = ["drop_vendored_mathjax", "unique_scripts", "caption_alt", "figure_alt_text", "setup"]
+__all__ = [
+    "drop_vendored_mathjax",
+    "light_mode_by_default",
+    "unique_scripts",
+    "caption_alt",
+    "figure_alt_text",
+    "setup",
+]
 
 #: where ``_vendor_mathjax`` puts MathJax, relative to ``_static``
 MATHJAX_DIR = "mathjax/"
@@ -36,6 +46,18 @@ def drop_vendored_mathjax(app: Any, config: Any) -> None:
     config.html_js_files = [
         e for e in config.html_js_files if not _js_name(e).startswith(MATHJAX_DIR)
     ]
+
+
+def light_mode_by_default(app: Any, config: Any) -> None:
+    """Give the theme a default colour mode: light, the figures' own background.
+
+    Without one, pydata-sphinx-theme's page script starts from an empty mode on a reader's
+    first visit and logs "Got invalid theme mode" as a console error.  A reader's own choice
+    (the theme's switch, kept in the browser) still wins over the default.
+    """
+    context = dict(config.html_context or {})
+    context.setdefault("default_mode", "light")  # the theme reads it from html_context
+    config.html_context = context
 
 
 def _script_key(js: object) -> tuple:
@@ -103,6 +125,7 @@ def figure_alt_text(app: Any, doctree, docname: str) -> None:
 
 def setup(app: Any) -> dict[str, Any]:
     app.connect("config-inited", drop_vendored_mathjax, priority=900)
+    app.connect("config-inited", light_mode_by_default, priority=900)
     app.connect("html-page-context", unique_scripts, priority=900)
     app.connect("doctree-resolved", figure_alt_text)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
