@@ -177,6 +177,19 @@ def test_observed_decay_by_hand():
     assert np.isnan(observed_decay(errs[errs.iteration == 1], 0.0).rate)
     with pytest.raises(ConfigError, match="n_boot"):
         observed_decay(errs, 0.0, n_boot=-1)
+    with pytest.raises(ConfigError, match="columns"):
+        observed_decay(errs.drop(columns="trial"), 0.0)
+
+
+def test_an_interval_holds_its_ends_up_to_rounding_and_none_holds_nothing():
+    from vfilc.ilc.stability import Decay, within_interval
+
+    d = Decay(0.6, 0.5, 0.7, 10, 2)
+    assert d.contains(0.5) and d.contains(0.7) and d.contains(0.7 + 1e-12)
+    assert not d.contains(0.71) and not d.contains(0.49)
+    assert not Decay(0.6, np.nan, np.nan, 5, 1).contains(0.6)  # one trial: no interval
+    got = within_interval(np.array([0.6, 0.8, 0.6]), [0.5, 0.5, np.nan], [0.7, 0.7, np.nan])
+    assert got.tolist() == [True, False, False]
 
 
 # --- the extrapolation curve -------------------------------------------------------------

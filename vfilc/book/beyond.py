@@ -40,7 +40,12 @@ from vfilc.book.plots import describe_counts
 from vfilc.book.report import fixed_reference_noise, fmt_failures, measured_slope
 from vfilc.core.config import DATA_DIR, GAIN_SETS, TASKS, ConfigError, Gains, check_task
 from vfilc.ilc.extrapolation import STAGES, extrapolation_summary, following_range
-from vfilc.ilc.stability import classify_convergence, observed_decay, predict_convergence
+from vfilc.ilc.stability import (
+    classify_convergence,
+    observed_decay,
+    predict_convergence,
+    within_interval,
+)
 from vfilc.runs.beyond import cycle_periods, local_slopes
 
 __all__ = [
@@ -576,9 +581,7 @@ def stability_agreement(points: pd.DataFrame, gain_set: str = "basic") -> str:
         iv = f" [{r.decay_low:.2f}, {r.decay_high:.2f}]" if math.isfinite(r.decay_low) else ""
         each.append(f"{r.task} {r.f_cmd:g} Hz {r.decay:.2f}{iv} against {r.rho:.2f}")
     with_iv = meas[np.isfinite(meas.decay_low.astype(float))]
-    eps = 1e-9  # rounding: an exact decay and its rho differ in their last bits
-    inside = int(((with_iv.rho >= with_iv.decay_low - eps)
-                  & (with_iv.rho <= with_iv.decay_high + eps)).sum())  # fmt: skip
+    inside = int(within_interval(with_iv.rho, with_iv.decay_low, with_iv.decay_high).sum())
     tested = (
         f"; at {len(with_iv)} of them the trials give an interval, and rho lies inside it at "
         f"{inside}"

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -34,6 +35,7 @@ __all__ = [
     "classify_convergence",
     "Decay",
     "observed_decay",
+    "within_interval",
 ]
 
 
@@ -175,6 +177,15 @@ class Observation:
     n_trials: int
 
 
+_ERROR_COLUMNS = ("trial", "iteration", "error")
+
+
+def _check_errors(errors: object) -> None:
+    """Refuse anything but a DataFrame of per-iteration errors (one row per iteration)."""
+    if not isinstance(errors, pd.DataFrame) or set(_ERROR_COLUMNS) - set(errors.columns):
+        raise ConfigError(f"errors must be a DataFrame with the columns {sorted(_ERROR_COLUMNS)}")
+
+
 def classify_convergence(
     errors: pd.DataFrame, noise_hz: float, *, k_noise: float = 3.0
 ) -> Observation:
@@ -199,9 +210,7 @@ def classify_convergence(
     Noise alone gives a late RMS error near ``noise_hz`` (a little more
     where the loop amplifies it), so three of it is a conservative bound.
     """
-    need = {"trial", "iteration", "error"}
-    if not isinstance(errors, pd.DataFrame) or need - set(errors.columns):
-        raise ConfigError(f"errors must be a DataFrame with the columns {sorted(need)}")
+    _check_errors(errors)
     noise = _finite(noise_hz, "noise_hz")
     kn = _finite(k_noise, "k_noise")
     if noise < 0 or kn <= 0:
@@ -245,6 +254,21 @@ class Decay:
     n_points: int  #: iterations the fit used, over all trials
     n_trials: int  #: trials with at least two of them
 
+    def contains(self, rho: float) -> bool:
+        """Whether ``rho`` lies in the interval (False where there is none)."""
+        return bool(within_interval(rho, self.low, self.high))
+
+
+#: rounding: an exact decay and the rho it equals differ in their last bits
+_INTERVAL_EPS = 1e-9
+
+
+def within_interval(value: Any, low: Any, high: Any) -> Any:
+    """``low <= value <= high`` up to rounding (:data:`_INTERVAL_EPS`), elementwise for
+    arrays; False where the interval is NaN."""
+    v, lo, hi = (np.asarray(a, dtype=float) for a in (value, low, high))
+    return (v >= lo - _INTERVAL_EPS) & (v <= hi + _INTERVAL_EPS)
+
 
 def observed_decay(
     errors: pd.DataFrame,
@@ -264,9 +288,7 @@ def observed_decay(
     error goes as ``rho ** i``, so a rate whose interval excludes ``rho`` departs from the
     prediction; ``errors`` as :func:`classify_convergence` reads them.
     """
-    need = {"trial", "iteration", "error"}
-    if not isinstance(errors, pd.DataFrame) or need - set(errors.columns):
-        raise ConfigError(f"errors must be a DataFrame with the columns {sorted(need)}")
+    _check_errors(errors)
     floor = _finite(k_noise, "k_noise") * _finite(noise_hz, "noise_hz")
     if floor < 0:
         raise ConfigError(f"noise_hz and k_noise must be >= 0, got {noise_hz!r}, {k_noise!r}")

@@ -538,7 +538,7 @@ class TaskEnv:
         if not fm.measurable or hi - lo < MIN_MOTION_RAD:
             return no_motion
         if self.MOTION_WHILE_WORKING:
-            shares = self.working_shares(times, x)
+            shares = self._shares_between(times >= self.work_start, fm.peak_times)
             if not np.any(shares >= WORKING_SHARE_MIN):
                 return no_motion
         return ""
@@ -551,17 +551,22 @@ class TaskEnv:
         periods since :meth:`reset`, as the episode loop checked them."""
         x = np.asarray(angles_trace, dtype=float)
         times = np.asarray(times, dtype=float)
-        working = np.zeros(x.shape[0])
-        kept = np.asarray(self._working[: x.shape[0]], dtype=float)
-        working[: kept.size] = kept
         if self.work_start is None:
             return np.empty(0)
         after = times >= self.work_start
         fm = measure_frequency(x[after, self._measure_idx], min_peaks=2)
         if not fm.measurable:
             return np.empty(0)
+        return self._shares_between(after, fm.peak_times)
+
+    def _shares_between(self, after: np.ndarray, peak_times: np.ndarray) -> np.ndarray:
+        """The work rule's share of the periods between successive ``peak_times`` (seconds
+        from the first row where ``after`` holds), from the flags kept per control period."""
+        working = np.zeros(after.shape[0])
+        kept = np.asarray(self._working[: after.shape[0]], dtype=float)
+        working[: kept.size] = kept
         w = working[after]
-        k = np.rint(fm.peak_times * CONTROL_HZ).astype(int)
+        k = np.rint(np.asarray(peak_times) * CONTROL_HZ).astype(int)
         return np.array([w[a:b].mean() for a, b in zip(k[:-1], k[1:], strict=True)])
 
     def measure(
