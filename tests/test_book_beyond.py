@@ -606,3 +606,67 @@ def test_the_stability_maps_caption_counts_what_it_draws():
     assert "wiping above the dashed line (2 of its 4 commands)" in text
     assert "shaking below the dashed line (1 of its 1 command)" in text
     assert "1 of them lies outside the slope axis (0.02 to 1.6) and is not seen" in text
+
+
+# --- the two slopes ------------------------------------------------------------------------
+
+
+def _slope_case(protocol_res):
+    """A curve on h10cm whose VFIL response is 0.5 f + 0.2 (two trials per grid command, the
+    trials at 1.0 Hz settling at 1.2 Hz), and a protocol at 1.0 Hz with references 1.0 to
+    1.3 Hz answered by ``protocol_res``."""
+    grid = [0.8, 1.0, 1.2, 1.4]
+    rows = []
+    for f in grid:
+        for trial in (0, 1):
+            rows.append((f, trial, 1, f, 0.5 * f + 0.2))
+            rows.append((f, trial, 2, 1.2 if f == 1.0 else f, 0.5 * f + 0.2))
+    curve = pd.DataFrame(rows, columns=["f_cmd", "trial", "iteration", "f_ref", "f_res"])
+    curve = curve.assign(task="wiping", method="vfilc", condition="h10cm", success=True)
+    prot = pd.DataFrame({"f_ref": [1.0, 1.1, 1.2, 1.3], "f_res": protocol_res})
+    prot = prot.assign(f_cmd=1.0, method="vfilc", condition="h10cm", success=True)
+    other = prot.assign(condition="h15cm")  # not the curve's condition: left out
+    return curve, {"wiping": pd.concat([prot, other], ignore_index=True)}
+
+
+def test_the_two_slopes_side_by_side_by_hand():
+    from vfilc.book.beyond import slope_comparison, slope_lines
+
+    curve, protocol = _slope_case([0.70, 0.76, 0.80, 0.86])
+    (r,) = slope_comparison(curve, protocol).itertuples()
+    # protocol: Sxy = 0.026, Sxx = 0.05 -> 0.52; residuals -.002, .006, -.006, .002 -> se
+    # sqrt(80e-6 / 2 / 0.05) = 0.0283.  Curve: exactly 0.5 over 1.0-1.4 (nearest 1.2).
+    assert (r.task, r.f_cmd, r.condition, r.n_protocol) == ("wiping", 1.0, "h10cm", 4)
+    assert r.slope_protocol == pytest.approx(0.52) and r.se_protocol == pytest.approx(
+        0.02828, abs=1e-5
+    )
+    assert (r.ref_lo, r.ref_hi) == (1.0, 1.3)
+    assert r.slope_curve == pytest.approx(0.5) and r.se_curve == pytest.approx(0.0, abs=1e-12)
+    assert (r.cmd_lo, r.cmd_hi) == (1.0, 1.4)
+    # the curve over the protocol's span 1.0-1.3: the commands 1.0 and 1.2, two trials each
+    assert r.slope_curve_span == pytest.approx(0.5)
+    assert r.agree is True and r.no_curve_slope == ""
+    text = slope_lines(slope_comparison(curve, protocol))
+    assert "task chapter 0.520 ± 0.028 over references 1.00–1.30 Hz (4 attempts)" in text
+    assert "this chapter 0.50 (the points on a line) over commands 1–1.4 Hz" in text
+    assert "(within two standard errors of their difference)" in text
+    assert "Where both exist (1 of 1 commands), they agree within two standard errors at 1." in text
+
+    # a protocol whose response has twice the curve's slope, exactly: apart
+    curve, protocol = _slope_case([0.70, 0.80, 0.90, 1.00])
+    (r,) = slope_comparison(curve, protocol).itertuples()
+    assert r.slope_protocol == pytest.approx(1.0) and r.agree is False
+    assert "apart by more than two standard errors" in slope_lines(
+        slope_comparison(curve, protocol)
+    )
+
+
+def test_a_command_whose_first_iteration_failed_says_why_it_has_no_curve_slope():
+    from vfilc.book.beyond import slope_comparison, slope_lines
+
+    curve, protocol = _slope_case([0.70, 0.76, 0.80, 0.86])
+    curve.loc[curve.f_cmd == 1.0, "success"] = False
+    (r,) = slope_comparison(curve, protocol).itertuples()
+    assert np.isnan(r.slope_curve) and not isinstance(r.agree, bool)
+    assert r.no_curve_slope == "VFIL's first iteration on the curve failed there"
+    assert "At no command do both exist." in slope_lines(slope_comparison(curve, protocol))

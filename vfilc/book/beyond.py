@@ -39,7 +39,12 @@ import pandas as pd
 from vfilc.book.plots import describe_counts
 from vfilc.book.report import fixed_reference_noise, fmt_failures, measured_slope
 from vfilc.core.config import DATA_DIR, GAIN_SETS, TASKS, ConfigError, Gains, check_task
-from vfilc.ilc.extrapolation import STAGES, extrapolation_summary, following_range
+from vfilc.ilc.extrapolation import (
+    STAGES,
+    estimate_slope,
+    extrapolation_summary,
+    following_range,
+)
 from vfilc.ilc.stability import (
     classify_convergence,
     observed_decay,
@@ -69,6 +74,8 @@ __all__ = [
     "operating_points",
     "stability_agreement",
     "stability_map_caption",
+    "slope_comparison",
+    "slope_lines",
 ]
 
 
@@ -457,6 +464,15 @@ def d_filter_summary(trials: pd.DataFrame, wiping: pd.DataFrame, pole: float) ->
 # --- 4. the measured stability map ----------------------------------------------------------
 
 
+def _curve_slopes(att: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """One task's successful VFILC attempts on the curve, and VFIL's local slope at the grid
+    command nearest the reference where each command's trials settled (the mean ``f_ref`` of
+    the last iteration's successes; :func:`vfilc.runs.beyond.local_slopes`)."""
+    vf = att[(att.method == "vfilc") & att.success.astype(bool)]
+    settled = vf[vf.iteration == vf.iteration.max()].groupby("f_cmd").f_ref.mean().to_dict()
+    return vf, local_slopes(att, at=settled)
+
+
 def operating_points(
     attempts: pd.DataFrame,
     gain_sets: Mapping[str, Gains] = GAIN_SETS,
@@ -485,9 +501,7 @@ def operating_points(
     rows = []
     for task in dict.fromkeys(attempts["task"]):
         att = attempts[attempts.task == task]
-        vf = att[(att.method == "vfilc") & att.success.astype(bool)]
-        settled = vf[vf.iteration == vf.iteration.max()].groupby("f_cmd").f_ref.mean().to_dict()
-        sl = local_slopes(att, at=settled)
+        vf, sl = _curve_slopes(att)
         for _, r in sl.iterrows():
             d = vf[vf.f_cmd == r.f_cmd]
             errs = d.assign(error=d.f_cmd - d.f_res)[["trial", "iteration", "error"]]
@@ -595,3 +609,146 @@ def stability_agreement(points: pd.DataFrame, gain_set: str = "basic") -> str:
         f"{'point' if len(meas) == 1 else 'points'}{tested}. Measured [95 % interval over "
         "trials] against rho: " + "; ".join(each) + "."
     )
+
+
+# --- the two slopes of the book ----------------------------------------------------------
+
+
+def slope_comparison(attempts: pd.DataFrame, protocol: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
+    """The plant's slope ``df_res/df_ref`` as the task chapters measure it beside this
+    chapter's, at every command of the protocol on the curve's condition.
+
+    * ``slope_protocol``: :func:`vfilc.book.report.measured_slope`, one line through every
+      successful VFILC attempt at the command (each at the reference the ILC gave it), so
+      over the references the ILC visited (``ref_lo`` to ``ref_hi``, ``n_protocol``
+      attempts);
+    * ``slope_curve``: VFIL's local slope on the curve (:func:`operating_points`' slope), over
+      the grid commands ``cmd_lo`` to ``cmd_hi`` around the reference where the curve's
+      trials settled;
+    * ``slope_curve_span``: VFIL's curve fitted over the protocol's span instead (its
+      first iterations at the grid commands from ``ref_lo`` to ``ref_hi``; NaN with fewer
+      than two such commands);
+    * ``agree``: whether the two slopes differ by at most two standard errors of their
+      difference (``sqrt(se_protocol**2 + se_curve**2)``); NaN where one is missing;
+    * ``no_curve_slope``: why the curve has no local slope there ("" where it has one).
+
+    ``attempts``: :func:`extrapolation_curves`' attempts; ``protocol``: each task's protocol
+    table (:func:`vfilc.runs.protocol.run_protocol`).
+    """
+    rows = []
+    for task in dict.fromkeys(attempts["task"]):
+        if task not in protocol:
+            continue
+        att = attempts[attempts.task == task]
+        vf, sl = _curve_slopes(att)
+        first = vf[vf.iteration == 1]
+        table = protocol[task]
+        for cond in dict.fromkeys(att.condition):
+            at_cond = table[(table.method == "vfilc") & (table.condition == cond)]
+            for f in sorted(at_cond.f_cmd.unique()):
+                ok = at_cond[(at_cond.f_cmd == f) & at_cond.success.astype(bool)]
+                est = measured_slope(table, f, cond)
+                lo, hi = (
+                    (float(ok.f_ref.min()), float(ok.f_ref.max())) if len(ok) else (np.nan,) * 2
+                )
+                loc = sl[np.isclose(sl.f_cmd, f)]
+                inside = first[(first.f_cmd >= lo - 1e-9) & (first.f_cmd <= hi + 1e-9)]
+                over = (
+                    estimate_slope(inside.f_cmd.to_numpy(), inside.f_res.to_numpy())
+                    if inside.f_cmd.nunique() >= 2 and len(inside) >= 3
+                    else None
+                )
+                row = {
+                    "task": task,
+                    "f_cmd": float(f),
+                    "condition": cond,
+                    "slope_protocol": est.slope if est else np.nan,
+                    "se_protocol": est.stderr if est else np.nan,
+                    "ref_lo": lo,
+                    "ref_hi": hi,
+                    "n_protocol": len(ok),
+                    "slope_curve": float(loc.slope.iloc[0]) if len(loc) else np.nan,
+                    "se_curve": float(loc.slope_se.iloc[0]) if len(loc) else np.nan,
+                    "cmd_lo": float(loc.span_lo.iloc[0]) if len(loc) else np.nan,
+                    "cmd_hi": float(loc.span_hi.iloc[0]) if len(loc) else np.nan,
+                    "slope_curve_span": over.slope if over else np.nan,
+                    "se_curve_span": over.stderr if over else np.nan,
+                }
+                if len(loc):
+                    row["no_curve_slope"] = ""
+                elif not np.isclose(first.f_cmd, f).any():
+                    row["no_curve_slope"] = "VFIL's first iteration on the curve failed there"
+                else:
+                    row["no_curve_slope"] = "too few curve points near where its trials settled"
+                diff = abs(row["slope_protocol"] - row["slope_curve"])
+                se = math.hypot(row["se_protocol"], row["se_curve"])
+                row["agree"] = bool(diff <= 2 * se) if math.isfinite(diff + se) else np.nan
+                rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _slope(v: float, se: float) -> str:
+    """A slope with its standard error to two significant figures, the slope to as many
+    decimals (at least two): ``0.910 ± 0.011``; a fit through its points exactly says so."""
+    if not math.isfinite(se):
+        return f"{v:.2f}"
+    if se < 1e-12:
+        return f"{v:.2f} (the points on a line)"
+    d = max(2, 1 - math.floor(math.log10(se)))
+    return f"{v:.{d}f} ± {se:.{d}f}"
+
+
+def slope_lines(cmp: pd.DataFrame) -> str:
+    """What :func:`slope_comparison` shows, in words: both definitions, each command's two
+    slopes with their spans, and at how many commands they agree."""
+    intro = (
+        "Two measurements of the same slope df_res/df_ref appear in this book. The task "
+        "chapters fit one line through every successful VFILC attempt at a command, each at "
+        "the reference the ILC gave it, so their span is the references the ILC visited. "
+        "This chapter fits VFIL's curve (first iterations, one per grid command) at the grid "
+        "command nearest where the trials settled and its neighbours, so its span is the "
+        "grid's spacing around that point. Where the response is not a line, two spans give "
+        "two slopes."
+    )
+    if cmp.empty:
+        return intro + " No command of the protocol lies on the curve's condition."
+    each, both = [], 0
+    for r in cmp.itertuples():
+        head = f"{r.task} {r.f_cmd:g} Hz ({r.condition}): "
+        if math.isfinite(r.slope_protocol):
+            prot = (
+                f"task chapter {_slope(r.slope_protocol, r.se_protocol)} over references "
+                f"{r.ref_lo:.2f}–{r.ref_hi:.2f} Hz ({r.n_protocol} attempts)"
+            )
+        else:
+            prot = "task chapter: fewer than three references, no slope"
+        if math.isfinite(r.slope_curve):
+            here = (
+                f"this chapter {_slope(r.slope_curve, r.se_curve)} over commands "
+                f"{r.cmd_lo:g}–{r.cmd_hi:g} Hz"
+            )
+        else:
+            here = f"this chapter: no local slope ({r.no_curve_slope})"
+        span = (
+            f"; the curve over the task chapter's span gives "
+            f"{_slope(r.slope_curve_span, r.se_curve_span)}"
+            if math.isfinite(r.slope_curve_span)
+            else ""
+        )
+        verdict = ""
+        if isinstance(r.agree, bool | np.bool_):
+            both += 1
+            verdict = (
+                " (within two standard errors of their difference)"
+                if r.agree
+                else " (apart by more than two standard errors of their difference)"
+            )
+        each.append(f"{head}{prot}; {here}{span}{verdict}")
+    agree = int((cmp.agree == True).sum())  # noqa: E712 (NaN is neither)
+    tail = (
+        f" Where both exist ({both} of {len(cmp)} commands), they agree within two standard "
+        f"errors at {agree}."
+        if both
+        else " At no command do both exist."
+    )
+    return intro + "\n\n" + "\n".join(f"- {e}." for e in each) + "\n\n" + tail.strip()
