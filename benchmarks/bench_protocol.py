@@ -60,6 +60,17 @@ def stage_report(path) -> None:
         print(f"  all full-profile stages: {total / 60:.1f} min against 20 min")
 
 
+def page_table(table: pd.DataFrame) -> pd.DataFrame:
+    """The scaling table as the Reproducibility page shows it: each number column written
+    to a fixed number of decimals (``2.70``, not ``2.698101706999296`` or ``2.7``)."""
+    digits = {"simulated_s": 1, "wall_s": 2, "sim_per_wall": 1, "speedup": 2}
+    out = table.copy()
+    for col, d in digits.items():
+        if col in out.columns:
+            out[col] = [f"{float(v):.{d}f}" for v in out[col]]
+    return out
+
+
 def publish(table: pd.DataFrame) -> None:
     """The scaling table, its plot and where it was measured, for the Reproducibility page."""
     import datetime
@@ -75,7 +86,9 @@ def publish(table: pd.DataFrame) -> None:
     root = Path(__file__).resolve().parents[1]
     dest = root / "book" / "_static" / "bench"
     dest.mkdir(parents=True, exist_ok=True)
-    table.to_csv(dest / "scaling.csv", index=False)
+    # the page shows what a reader can compare: times to 0.01 s, rates to 0.1, speed-ups to 0.01
+    # (data/bench/scaling.csv keeps every digit)
+    page_table(table).to_csv(dest / "scaling.csv", index=False)
     fig, ax = plt.subplots(figsize=(6.5, 3.4), constrained_layout=True)
     plot_scaling(ax, table)
     fig.savefig(dest / "scaling.png", dpi=120)

@@ -56,3 +56,23 @@ def test_targets_read_the_newest_run_of_every_stage():
     # a stage the timings lack is said, not counted as zero
     lines = targets.report(t[t.stage != "07_mixing"])
     assert any("not in these timings" in ln and "mixing" in ln for ln in lines)
+
+
+def test_the_scaling_table_reaches_the_page_at_fixed_decimals():
+    spec = importlib.util.spec_from_file_location("bench_protocol", BENCH / "bench_protocol.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    raw = pd.DataFrame({"executor": ["1 worker", "2 workers"], "workers": [1, 2],
+                        "trials": [16, 16], "simulated_s": [192.0, 192.0],
+                        "wall_s": [5.126026902999001, 2.698101706999296],
+                        "sim_per_wall": [37.45590954422609, 71.1611424809977],
+                        "speedup": [1.0, 1.899864222946559]})  # fmt: skip
+    page = module.page_table(raw)
+    assert page.wall_s.tolist() == ["5.13", "2.70"]
+    assert page.sim_per_wall.tolist() == ["37.5", "71.2"]
+    assert page.speedup.tolist() == ["1.00", "1.90"]
+    assert page.workers.tolist() == [1, 2] and raw.wall_s.iloc[1] == 2.698101706999296
+    # the published file on the Reproducibility page holds no long float
+    text = (BENCH.parent / "book" / "_static" / "bench" / "scaling.csv").read_text()
+    assert not any(len(tok.split(".")[-1]) > 2 for tok in text.replace("\n", ",").split(",")
+                   if tok.replace(".", "").isdigit())  # fmt: skip
