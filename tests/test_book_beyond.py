@@ -24,6 +24,7 @@ from vfilc.book.beyond import (  # noqa: E402
     curve_caption,
     cycle_error_curves,
     cycle_errors,
+    d_filter_lines,
     d_filter_summary,
     d_filter_trials,
     extrapolation_curves,
@@ -537,18 +538,24 @@ def test_per_cycle_summary_sets_the_two_laws_side_by_side():
     assert r.loc[LAWS[1], "|f_cmd - f_res| iteration 1"] == pytest.approx(0.1)
     assert r.loc[LAWS[0], "failures"] == "grasp_lost 1"
     assert r.loc[LAWS[1], "failures"] == "speed_limit 1"
+    assert r.loc[LAWS[1], "|f_cmd - f_res| iteration 2"] == pytest.approx(0.05)
+    assert r["successes at iteration 2"].tolist() == [1, 1]
     assert per_cycle_lines(s) == (
-        "* **wiping**: in the first iteration the per-cycle law's real frequency erred by "
-        "0.100 Hz against 0.300 Hz for plain VFIL (means over 1 and 2 successful attempts, of "
-        "trials that need not be the same); success rates 67 % and 75 %."
+        "* **wiping**: in iteration 1 the per-cycle law's real frequency erred by 0.100 Hz "
+        "against 0.300 Hz for equation 1's (means over 1 and 2 successful attempts, of trials "
+        "that need not be the same); in iteration 2 by 0.050 Hz against 0.200 Hz (over 1 and "
+        "1). Success rates 67 % per cycle and 75 % per iteration; failures: per-cycle "
+        "{term}`speed_limit` 1, per-iteration {term}`grasp_lost` 1."
     )
     assert r["successes at iteration 1"].tolist() == [2, 1]
     # a law whose first iteration never succeeded has no error: said so, never "nan Hz"
     failed = att.assign(success=False, failure="speed_limit")
     s = per_cycle_summary(failed, {"wiping": proto}, {"wiping": 1.4}, 2, 2)
     assert per_cycle_lines(s) == (
-        "* **wiping**: in the first iteration no per-cycle attempt succeeded and plain VFIL "
-        "erred by 0.300 Hz; success rates 0 % and 75 %."
+        "* **wiping**: in iteration 1 no per-cycle attempt succeeded, and equation 1's erred "
+        "by 0.300 Hz; in iteration 2 no per-cycle attempt succeeded, and equation 1's erred "
+        "by 0.200 Hz. Success rates 0 % per cycle and 75 % per iteration; "
+        "failures: per-cycle {term}`speed_limit` 3, per-iteration {term}`grasp_lost` 1."
     )
 
 
@@ -591,6 +598,30 @@ def test_d_filter_summary_predicts_with_and_without_the_filter_by_hand():
     assert summary.loc["a = 0.6", "rho"] < summary.loc["off", "rho"]
     assert (summary["success rate (%)"] == 100).all()
     assert set(summary.predicted) <= {"converges", "uncertain", "diverges"}
+
+
+def test_the_d_filter_lines_say_what_the_filter_changed_setting_by_setting():
+    cols = ["f_cmd", "condition", "D filter", "slope", "rho", "predicted", "observed",
+            "sign flips (%)", "late spread (Hz)", "success rate (%)"]  # fmt: skip
+    summary = pd.DataFrame(
+        [
+            (0.6, "h10cm", "off", 0.99, 1.387, "diverges", "diverging", 100.0, 0.003, 55.0),
+            (1.4, "h10cm", "off", 0.12, 0.941, "converges", "not_settled", 0.0, np.nan, 40.0),
+            (0.6, "h10cm", "a = 0.6", 0.99, 0.712, "converges", "converged", 50.0, 0.002, 100.0),
+            (1.4, "h10cm", "a = 0.6", 0.12, 0.941, "converges", "diverging", np.nan, 0.3, 40.0),
+        ],
+        columns=cols,
+    )
+    text = d_filter_lines(summary)
+    assert "- 0.6 Hz, h10cm: rho 1.39 → 0.71 (predicted diverges → converges); observed " \
+        "diverging → converged; sign flips 100 → 50 %; success 55 → 100 %." in text  # fmt: skip
+    assert "- 1.4 Hz, h10cm: rho 0.94 → 0.94 (predicted converges → converges); observed " \
+        "not_settled → diverging; sign flips 0 → n/a %; success 40 → 40 %." in text  # fmt: skip
+    assert "at 1 of the 1 settings predicted to diverge without it" in text
+    assert "to *converged* at 1 of the 1 settings observed so." in text
+    assert "(a = 0.6)" in text
+    only_off = summary[summary["D filter"] == "off"]
+    assert d_filter_lines(only_off).startswith("The filtered trials and the protocol's share no")
 
 
 def test_the_stability_maps_caption_counts_what_it_draws():

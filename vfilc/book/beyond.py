@@ -37,7 +37,7 @@ import numpy as np
 import pandas as pd
 
 from vfilc.book.plots import describe_counts
-from vfilc.book.report import fixed_reference_noise, fmt_failures, measured_slope
+from vfilc.book.report import failure_term, fixed_reference_noise, fmt_failures, measured_slope
 from vfilc.core.config import DATA_DIR, GAIN_SETS, TASKS, ConfigError, Gains, check_task
 from vfilc.ilc.extrapolation import (
     STAGES,
@@ -71,6 +71,7 @@ __all__ = [
     "per_cycle_lines",
     "d_filter_trials",
     "d_filter_summary",
+    "d_filter_lines",
     "operating_points",
     "stability_agreement",
     "stability_map_caption",
@@ -368,39 +369,92 @@ def per_cycle_summary(
                     "|f_cmd - f_res| iteration 1": e.get(1, np.nan),
                     "successes at iteration 1": int((ok.iteration == 1).sum()),
                     f"|f_cmd - f_res| iteration {n_iterations}": e.get(n_iterations, np.nan),
+                    f"successes at iteration {n_iterations}": int(
+                        (ok.iteration == n_iterations).sum()
+                    ),
                     "failures": fmt_failures(d.failure[~d.success.astype(bool)]),
                 }
             )
     return pd.DataFrame(rows)
 
 
+def _linked_failures(text: str) -> str:
+    """A :func:`fmt_failures` string (``"grasp_lost 4, speed_limit 1"``) with each kind
+    linked to its glossary entry, for prose."""
+    if text == "none":
+        return text
+    parts = []
+    for item in text.split(", "):
+        kind, _, n = item.rpartition(" ")
+        parts.append(f"{failure_term(kind)} {n}" if kind else item)
+    return ", ".join(parts)
+
+
+def _law_errors(r: pd.DataFrame, col: str, n_col: str, which: str, *, short: bool = False) -> str:
+    """The two laws' mean error in ``col`` of one task's :func:`per_cycle_summary` rows, over
+    the successes counted in ``n_col``; ``short`` for a second iteration after the first."""
+    cycle, plain = float(r.loc[LAWS[1], col]), float(r.loc[LAWS[0], col])
+    n_c, n_p = (int(r.loc[law, n_col]) for law in (LAWS[1], LAWS[0]))
+    if math.isfinite(cycle) and math.isfinite(plain):
+        if short:
+            return f"in {which} by {cycle:.3f} Hz against {plain:.3f} Hz (over {n_c} and {n_p})"
+        return (
+            f"in {which} the per-cycle law's real frequency erred by {cycle:.3f} Hz against "
+            f"{plain:.3f} Hz for equation 1's (means over {n_c} and {n_p} successful "
+            "attempts, of trials that need not be the same)"
+        )
+    said = [  # a law without a success there has no error to give
+        f"{owner} erred by {v:.3f} Hz" if math.isfinite(v) else f"no {law} attempt succeeded"
+        for owner, law, v in (
+            ("the per-cycle law's", "per-cycle", cycle),
+            ("equation 1's", "per-iteration", plain),
+        )
+    ]
+    return f"in {which} {said[0]}, and {said[1]}"
+
+
+def _linked_failures(text: str) -> str:
+    """A :func:`fmt_failures` string (``"grasp_lost 4, speed_limit 1"``) with each kind
+    linked to its glossary entry, for prose."""
+    if text == "none":
+        return text
+    parts = []
+    for item in text.split(", "):
+        kind, _, n = item.rpartition(" ")
+        parts.append(f"{failure_term(kind)} {n}" if kind else item)
+    return ", ".join(parts)
+
+
 def per_cycle_lines(summary: pd.DataFrame) -> str:
-    """Markdown, one item per task of :func:`per_cycle_summary`: the first iteration's error
-    and the success rates of the two laws."""
+    """Markdown, one item per task of :func:`per_cycle_summary`: each law's error in the
+    first and in the last iteration, the success rates and the failures by kind."""
     lines = []
+    cols = summary.columns[summary.columns.str.startswith("|f_cmd - f_res| iteration ")]
+    last_col = max(cols, key=lambda c: int(c.rsplit(" ", 1)[1]))
+    n_last = int(last_col.rsplit(" ", 1)[1])
     for task in dict.fromkeys(summary["task"]):
         r = summary[summary.task == task].set_index("law")
-        c1 = r.columns[r.columns.str.startswith("|f_cmd - f_res| iteration 1")][0]
-        cycle, plain = float(r.loc[LAWS[1], c1]), float(r.loc[LAWS[0], c1])
-        n_c, n_p = (int(r.loc[law, "successes at iteration 1"]) for law in (LAWS[1], LAWS[0]))
-        if math.isfinite(cycle) and math.isfinite(plain):
-            first = (
-                f"in the first iteration the per-cycle law's real frequency erred by "
-                f"{cycle:.3f} Hz against {plain:.3f} Hz for plain VFIL (means over {n_c} and "
-                f"{n_p} successful attempts, of trials that need not be the same)"
+        c1 = "|f_cmd - f_res| iteration 1"
+        said = [_law_errors(r, c1, "successes at iteration 1", "iteration 1")]
+        first_full = bool(np.isfinite(r[c1].astype(float)).all())  # then the next one is short
+        if n_last > 1:
+            said.append(
+                _law_errors(
+                    r,
+                    last_col,
+                    f"successes at iteration {n_last}",
+                    f"iteration {n_last}",
+                    short=first_full,
+                )
             )
-        else:  # a law without a successful first iteration has no error to give
-            said = [
-                f"{name} erred by {v:.3f} Hz"
-                if math.isfinite(v)
-                else f"no {name} attempt succeeded"
-                for name, v in (("per-cycle", cycle), ("plain VFIL", plain))
-            ]
-            first = f"in the first iteration {said[0]} and {said[1]}"
+        fails = (
+            f"failures: per-cycle {_linked_failures(str(r.loc[LAWS[1], 'failures']))}, "
+            f"per-iteration {_linked_failures(str(r.loc[LAWS[0], 'failures']))}"
+        )
         lines.append(
-            f"* **{task}**: {first}; success rates "
-            f"{r.loc[LAWS[1], 'success rate (%)']:.0f} % and "
-            f"{r.loc[LAWS[0], 'success rate (%)']:.0f} %."
+            f"* **{task}**: {'; '.join(said)}. Success rates "
+            f"{r.loc[LAWS[1], 'success rate (%)']:.0f} % per cycle and "
+            f"{r.loc[LAWS[0], 'success rate (%)']:.0f} % per iteration; {fails}."
         )
     return "\n".join(lines)
 
@@ -459,6 +513,55 @@ def d_filter_summary(trials: pd.DataFrame, wiping: pd.DataFrame, pole: float) ->
                 }
             )
     return pd.DataFrame(rows)
+
+
+def _pair(a: pd.Series, b: pd.Series, col: str, fmt: str) -> str:
+    """``"1.39 → 0.71"``: ``col`` of row ``a`` and of row ``b`` (n/a where NaN)."""
+    show = [format(float(v), fmt) if math.isfinite(float(v)) else "n/a" for v in (a[col], b[col])]
+    return f"{show[0]} → {show[1]}"
+
+
+def d_filter_lines(summary: pd.DataFrame) -> str:
+    """Markdown: what :func:`d_filter_summary` shows, setting by setting, without the filter
+    and with it (rho and the prediction, the observed convergence, the sign flips and the
+    success rate), and how many settings the filter moved from a predicted divergence to a
+    predicted convergence, and from a diverging or oscillating observation to a converged
+    one."""
+    off = summary[summary["D filter"] == "off"].set_index(["f_cmd", "condition"])
+    on = summary[summary["D filter"] != "off"]
+    if on.empty or off.empty:
+        return "The filtered trials and the protocol's share no setting to compare."
+    label = str(on["D filter"].iloc[0])
+    on = on.set_index(["f_cmd", "condition"])
+    both = [k for k in off.index if k in on.index]
+    items, fixed_pred, was_div, fixed_obs, was_bad = [], 0, 0, 0, 0
+    for k in both:
+        a, b = off.loc[k], on.loc[k]
+
+        items.append(
+            f"- {k[0]:g} Hz, {k[1]}: rho {_pair(a, b, 'rho', '.2f')} (predicted {a.predicted} → "
+            f"{b.predicted}); observed {a.observed} → {b.observed}; sign flips "
+            f"{_pair(a, b, 'sign flips (%)', '.0f')} %; "
+            f"success {_pair(a, b, 'success rate (%)', '.0f')} %."
+        )
+        if a.predicted == "diverges":
+            was_div += 1
+            fixed_pred += b.predicted == "converges"
+        if a.observed in ("diverging", "oscillating"):
+            was_bad += 1
+            fixed_obs += b.observed == "converged"
+    head = (
+        f"Without the filter and with it ({label}), setting by setting of the table above "
+        "(both rows take the protocol's slope at the command: the filter acts in the ILC, not "
+        "on the plant):"
+    )
+    tail = (
+        f"The filter moved the prediction from *diverges* to *converges* at {fixed_pred} of "
+        f"the {was_div} settings predicted to diverge without it, and the observation from "
+        f"diverging or oscillating to *converged* at {fixed_obs} of the {was_bad} settings "
+        "observed so."
+    )
+    return head + "\n\n" + "\n".join(items) + "\n\n" + tail
 
 
 # --- 4. the measured stability map ----------------------------------------------------------
