@@ -413,18 +413,6 @@ def _law_errors(r: pd.DataFrame, col: str, n_col: str, which: str, *, short: boo
     return f"in {which} {said[0]}, and {said[1]}"
 
 
-def _linked_failures(text: str) -> str:
-    """A :func:`fmt_failures` string (``"grasp_lost 4, speed_limit 1"``) with each kind
-    linked to its glossary entry, for prose."""
-    if text == "none":
-        return text
-    parts = []
-    for item in text.split(", "):
-        kind, _, n = item.rpartition(" ")
-        parts.append(f"{failure_term(kind)} {n}" if kind else item)
-    return ", ".join(parts)
-
-
 def per_cycle_lines(summary: pd.DataFrame) -> str:
     """Markdown, one item per task of :func:`per_cycle_summary`: each law's error in the
     first and in the last iteration, the success rates and the failures by kind."""
