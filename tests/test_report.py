@@ -67,6 +67,7 @@ def test_error_table_is_paired_and_failures_are_counted():
     assert e.loc["basic", "|e| non-VFIL"] == pytest.approx(0.3)
     r = reach_table(t).set_index("gain_set")
     assert r.loc["basic", "reached last iteration"] == 2
+    assert r.loc["basic", "stopped on a reference"] == 0
     f = failure_table(t)
     vf = f[f.method == "vfilc"].iloc[0]
     assert vf.failures == "speed_limit 10"
@@ -81,6 +82,21 @@ def test_findings_state_the_computed_numbers():
     assert f"{e['|e| iteration 1']:.3f} Hz" in text and f"{e['|e| last iteration']:.3f} Hz" in text
     assert "Every VFILC trial reached its last iteration" in text
     assert "large_kd" in text and "observed:" in text
+    # basic trial 1 stops: one on retries, or unrun on a reference that is not positive
+    t = t[~((t.gain_set == "basic") & (t.trial == 1) & (t.iteration > 1))].copy()
+    t.loc[(t.gain_set == "basic") & (t.trial == 1), "complete"] = False
+    cut = (t.gain_set == "basic") & (t.trial == 1) & (t.iteration == 1)
+    retry = t.copy()
+    retry.loc[cut, ["success", "failure"]] = [False, "speed_limit"]
+    f = retry.f_cmd.iloc[0]
+    c = retry.condition.iloc[0]
+    assert f"Not every trial reached its last iteration: {f:g} Hz {c} basic: 2 of 3 " \
+        "(1 ran out of retries)." in findings("wiping", retry)  # fmt: skip
+    unrun = t.copy()
+    unrun.loc[cut, ["success", "failure"]] = [False, "reference_not_positive"]
+    assert "basic: 2 of 3 (1 stopped on a reference that was not positive)" in findings(
+        "wiping", unrun
+    )
 
 
 def test_a_plant_that_slows_past_its_peak_is_seen_to_diverge():

@@ -127,6 +127,24 @@ def test_attempts_failures_and_trials_out_of_retries():
     assert fails.index.tolist() == [("non_vfil", 1.0, "salt", "no_mixing_15s")]
     assert fails.attempts.tolist() == [2]
     assert ch.incomplete_trials() == 1
+    assert ch.endings_line() == (
+        "Trials that stopped before their last iteration: 1 (1 ran out of retries)."
+    )
+    # a trial whose last attempt is equation 1's non-positive reference did not run out of
+    # retries: it was stopped unrun
+    t2 = t.copy()
+    vf = t2.index[(t2.method == "vfilc") & (t2.trial == 0) & (t2.f_cmd == 1.0)
+                  & (t2.condition == "salt") & (t2.gain_set == "basic")]  # fmt: skip
+    last = t2.loc[vf].sort_values(["iteration", "attempt"]).index[-1]
+    t2.loc[vf, "complete"] = False
+    t2.loc[last, ["success", "failure"]] = [False, "reference_not_positive"]
+    ch = _chapter("mixing", t2)
+    assert ch.incomplete_trials() == 2
+    assert ch.endings_line() == (
+        "Trials that stopped before their last iteration: 2 (1 ran out of retries, 1 stopped "
+        "on a reference that was not positive)."
+    )
+    assert _chapter("mixing").endings_line() == "Every trial reached its last iteration."
 
 
 def test_findings_are_the_reports():

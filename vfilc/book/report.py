@@ -73,18 +73,39 @@ def failure_table(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _ended_on_reference(trial: pd.DataFrame) -> bool:
+    """Whether a trial's last attempt was equation 1's reference that is not a positive
+    frequency (:data:`vfilc.ilc.law.REFERENCE_FAILURE`), which ends a trial unrun."""
+    last = trial.sort_values(["iteration", "attempt"]).iloc[-1]
+    return (not bool(last.success)) and str(last.failure) == REFERENCE_FAILURE
+
+
 def reach_table(table: pd.DataFrame) -> pd.DataFrame:
-    """Per VFILC setting (command, condition, gain set): trials, and how many reached their
-    last iteration within the retry cap."""
+    """Per VFILC setting (command, condition, gain set): trials, how many reached their last
+    iteration, and of those that stopped before it, how many stopped on a reference that
+    was not positive (the others ran out of retries)."""
     vf = table[table.method == "vfilc"]
     rows = []
     for (f, c, g), d in vf.groupby(["f_cmd", "condition", "gain_set"], sort=True):
         last = int(d.n_iterations.max()) if "n_iterations" in d else int(d.iteration.max())
         per = d.groupby("trial")
-        reached = sum(bool(((t.iteration == last) & t.success).any()) for _, t in per)
+        ok = {k: bool(((t.iteration == last) & t.success).any()) for k, t in per}
+        on_ref = sum(_ended_on_reference(t) for k, t in per if not ok[k])
         rows.append({"f_cmd": f, "condition": c, "gain_set": g, "trials": per.ngroups,
-                     "reached last iteration": reached, "last iteration": last})  # fmt: skip
+                     "reached last iteration": sum(ok.values()),
+                     "stopped on a reference": on_ref, "last iteration": last})  # fmt: skip
     return pd.DataFrame(rows)
+
+
+def trial_endings(table: pd.DataFrame) -> dict[str, int]:
+    """The trials (any method) that stopped before their last iteration, by why: ``"out of
+    retries"`` (one iteration failed more often than the retry cap allows) and
+    :data:`vfilc.ilc.law.REFERENCE_FAILURE` (equation 1 asked for a reference that is not a
+    positive frequency)."""
+    keys = ["method", "f_cmd", "condition", "gain_set", "trial"]
+    stopped = table[~table.complete.astype(bool)].groupby(keys)
+    on_ref = sum(_ended_on_reference(t) for _, t in stopped)
+    return {"out of retries": stopped.ngroups - on_ref, REFERENCE_FAILURE: on_ref}
 
 
 def error_table(table: pd.DataFrame) -> pd.DataFrame:
@@ -274,16 +295,17 @@ def findings(task: str, table: pd.DataFrame) -> str:
             f"({int(reach.trials.sum())} trials)."
         )
     else:
-        parts = [
-            f"{r.f_cmd:g} Hz {r.condition} {r.gain_set}: {r['reached last iteration']} of "
-            f"{r.trials}"
-            for _, r in short.iterrows()
-        ]
-        text += (
-            "\n\nNot every trial reached its last iteration within the retry cap: "
-            + "; ".join(parts)
-            + "."
-        )
+        parts = []
+        for _, r in short.iterrows():
+            n_ref = int(r["stopped on a reference"])
+            n_retry = int(r.trials - r["reached last iteration"]) - n_ref
+            why = [f"{n_retry} ran out of retries"] if n_retry else []
+            why += [f"{n_ref} stopped on a reference that was not positive"] if n_ref else []
+            parts.append(
+                f"{r.f_cmd:g} Hz {r.condition} {r.gain_set}: {r['reached last iteration']} of "
+                f"{r.trials} ({', '.join(why)})"
+            )
+        text += "\n\nNot every trial reached its last iteration: " + "; ".join(parts) + "."
     # 3. failures by kind
     lines = [
         f"* {r.method} at {r.f_cmd:g} Hz, {r.condition}: {r.attempts - r.successes} of "

@@ -24,7 +24,9 @@ from typing import Any
 
 import pandas as pd
 
+from vfilc.book.report import trial_endings
 from vfilc.core.config import METHODS, TASKS, Profile, TaskSpec, check_profile, check_task
+from vfilc.ilc.law import REFERENCE_FAILURE
 
 __all__ = [
     "GRID_FIGURES",
@@ -177,9 +179,19 @@ class TaskChapter:
         return fails.rename("attempts").to_frame()
 
     def incomplete_trials(self) -> int:
-        """The trials that ran out of retries before their last iteration."""
-        t = self.table
-        return t[~t.complete].groupby(["method", "f_cmd", "condition", "gain_set", "trial"]).ngroups
+        """The trials that stopped before their last iteration, whatever stopped them."""
+        return sum(trial_endings(self.table).values())
+
+    def endings_line(self) -> str:
+        """One line: how many trials stopped before their last iteration, and why."""
+        ends = trial_endings(self.table)
+        n = sum(ends.values())
+        if not n:
+            return "Every trial reached its last iteration."
+        why = [f"{ends['out of retries']} ran out of retries"] if ends["out of retries"] else []
+        k = ends[REFERENCE_FAILURE]
+        why += [f"{k} stopped on a reference that was not positive"] if k else []
+        return f"Trials that stopped before their last iteration: {n} ({', '.join(why)})."
 
     # --- one trial up close, and the videos --------------------------------------------
 
