@@ -270,3 +270,18 @@ def test_a_chapter_names_the_files_it_writes_without_the_machines_paths(tmp_path
     monkeypatch.setattr(config, "DATA_DIR", tmp_path / "data")
     assert shown_path(tmp_path / "data" / "results" / "a.csv") == "$VFILC_DATA/results/a.csv"
     assert shown_path(tmp_path / "elsewhere" / "b.csv") == "b.csv"
+
+
+def test_the_deviations_page_counts_the_trainings_the_code_runs():
+    """The page says a full `make reproduce` trains 15 models (and the paper profile the
+    same): chapter 05's train_all jobs and the second training of each VFIL model."""
+    from vfilc.core.config import BUDGET_TRAININGS, TASKS
+    from vfilc.learning.training import training_jobs
+
+    text = (Path(__file__).resolve().parents[1] / "book" / "deviations.md").read_text()
+    second = (len(BUDGET_TRAININGS) - 1) * len(TASKS)
+    for profile in ("full", "paper"):
+        assert len(training_jobs(profile)) + second == 15, profile
+    assert "the 15 trainings of a full `make reproduce`" in text
+    assert "`PROFILE=paper` trains its 15 models" in text
+    assert "six trainings" not in text and "six models" not in text
