@@ -626,17 +626,48 @@ def test_the_d_filter_lines_say_what_the_filter_changed_setting_by_setting():
 
 def test_the_stability_maps_caption_counts_what_it_draws():
     """Two wiping commands, one without a slope and one off the axis; one shaking command:
-    the caption says which are drawn, where each task sits, and what the axis cuts off."""
+    the caption says how many of each task's commands are drawn, and which lie off the axis
+    and where."""
     from vfilc.book.beyond import stability_map_caption
 
     pts = pd.DataFrame({"task": ["wiping", "wiping", "wiping", "shaking"],
+                        "f_cmd": [0.6, 1.0, 1.4, 2.0],
                         "slope": [0.5, np.nan, -0.3, 0.8]})  # fmt: skip
     curve = pd.DataFrame({"task": ["wiping"] * 8 + ["shaking"],
                           "f_cmd": [0.3, 0.3, 0.6, 0.6, 1.0, 1.0, 1.4, 1.4, 2.0]})  # fmt: skip
-    text = stability_map_caption(pts, (0.02, 1.6), curve)
-    assert "wiping above the dashed line (2 of its 4 commands)" in text
-    assert "shaking below the dashed line (1 of its 1 command)" in text
-    assert "1 of them lies outside the slope axis (0.02 to 1.6) and is not seen" in text
+    text = stability_map_caption(pts, (0.02, 1.6), curve, "basic")
+    assert "(wiping 2 of its 4 commands; shaking 1 of its 1 command)" in text
+    assert "drawn at their true coordinates, c = 1 and that slope" in text
+    assert "Outside the slope axis (0.02 to 1.6), drawn as an arrow head at its edge: " \
+        "wiping 1.4 Hz at s = -0.30." in text  # fmt: skip
+    assert "On the basic panel" in text
+
+
+def test_operating_points_are_drawn_at_c_1_and_off_axis_ones_at_the_edge():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from vfilc.book.plots import plot_operating_points
+
+    pts = pd.DataFrame({"task": ["wiping", "wiping", "mixing"], "slope": [0.5, -0.3, 0.9],
+                        "slope_se": [0.05, 0.1, 0.02],
+                        "observed": ["converged", "not_settled", "diverging"]})  # fmt: skip
+    fig, (a, b) = plt.subplots(1, 2)
+    plot_operating_points(a, pts, s_range=(0.02, 1.6))
+    plot_operating_points(b, pts, observed=False, s_range=(0.02, 1.6))
+    for ax in (a, b):
+        marks = [ln for ln in ax.lines if len(ln.get_xdata()) and ln.get_linestyle() == "None"]
+        ys = {float(y) for ln in marks for y in ln.get_ydata()}
+        assert ys == {1.0}  # every point at its true c
+        xs = sorted(float(x) for ln in marks for x in ln.get_xdata())
+        assert xs == [0.02, 0.5, 0.9]  # the off-axis slope at the axis' edge
+        assert any(t.get_text() == "wiping s = -0.30" for t in ax.texts)
+    faces = {ln.get_marker(): ln.get_markerfacecolor() for ln in a.lines if ln.get_marker() in "os"}
+    assert faces["o"] != "none" and faces["s"] == "none"  # converged filled, diverging open
+    assert {ln.get_marker() for ln in b.lines if ln.get_linestyle() == "None"} >= {"x", "<"}
+    plt.close(fig)
 
 
 # --- the two slopes ------------------------------------------------------------------------

@@ -620,40 +620,39 @@ def operating_points(
 
 
 def stability_map_caption(
-    points: pd.DataFrame, s_range: tuple[float, float], curve: pd.DataFrame
+    points: pd.DataFrame, s_range: tuple[float, float], curve: pd.DataFrame, observed: str
 ) -> str:
     """The stability-map figure's caption, from the points it draws (:func:`operating_points`'
-    rows of one gain set), its slope axis ``s_range`` and the extrapolation ``curve`` they come
-    from: which tasks are drawn where, how many of each task's commands have a point, and how
-    many points lie off the axis."""
-    from vfilc.book.plots import POINT_STYLE
-
+    rows of one gain set), its slope axis ``s_range``, the extrapolation ``curve`` they come
+    from and the gain set ``observed`` the trials ran: how many of each task's commands have
+    a point, and which lie off the axis (drawn at its edge)."""
     lo, hi = s_range
-    parts, off = [], 0
+    parts, off = [], []
     for task in dict.fromkeys(points["task"]):
         d = points[points.task == task]
         fin = d[np.isfinite(d.slope.astype(float))]
-        y = POINT_STYLE[task][2]
-        where = "on" if y == 1.0 else "above" if y > 1.0 else "below"
-        outside = int(((fin.slope < lo) | (fin.slope > hi)).sum())
-        off += outside
+        off += [f"{task} {r.f_cmd:g} Hz at s = {r.slope:.2f}"
+                for r in fin.itertuples() if r.slope < lo or r.slope > hi]  # fmt: skip
         n_cmd = int(curve.loc[curve.task == task, "f_cmd"].nunique())
         cmds = "command" if n_cmd == 1 else "commands"
-        parts.append(f"{task} {where} the dashed line ({len(fin)} of its {n_cmd} {cmds})")
-    drawn = "; ".join(parts)
+        parts.append(f"{task} {len(fin)} of its {n_cmd} {cmds}")
     tail = (
-        f"; {off} of them {'lies' if off == 1 else 'lie'} outside the slope axis "
-        f"({lo:g} to {hi:g}) and {'is' if off == 1 else 'are'} not seen"
+        f" Outside the slope axis ({lo:g} to {hi:g}), drawn as an arrow head at its edge: "
+        + "; ".join(off)
+        + "."
         if off
         else ""
     )
     return (
-        "The spectral radius of the ILC's error recursion over the plant's slope and a gain "
-        "scale c for each gain set (black: rho = 1). The commands of the extrapolation curve "
-        "where a local slope of VFIL could be measured are drawn at c = 1, at that slope with "
-        "two standard errors, each task at its own height beside the line: "
-        f"{drawn}{tail}. Filled: the curve's VFILC trials converged, open: not. There is no "
-        "counterpart in the paper; cf. the ILC chapter's map on the stand-in plant."
+        "The spectral radius rho of the ILC's error recursion (colour) over the plant's slope "
+        "and a gain scale c for each gain set (black: rho = 1). The commands of the "
+        "extrapolation curve where a local slope of VFIL could be measured are drawn at their "
+        "true coordinates, c = 1 and that slope, with two standard errors of it; each task "
+        f"has its own marker ({'; '.join(parts)}). On the {observed} panel, the gain set the "
+        "curve's trials ran, a filled marker converged and an open one did not; on the "
+        "other panels the same slopes are crosses, with no verdict, since no trial ran "
+        f"those gains.{tail} There is no counterpart in the paper; cf. the ILC chapter's "
+        "map on the stand-in plant."
     )
 
 

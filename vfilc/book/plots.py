@@ -8,6 +8,7 @@ statistics, as they are left out of the ILC.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import matplotlib.pyplot as plt
@@ -371,38 +372,68 @@ def plot_cycle_errors(
 
 #: how each task's operating points are drawn on the stability map: marker, colour and the
 #: gain scale c they are drawn at (apart, so that the tasks' points do not hide each other)
-POINT_STYLE: dict[str, tuple[str, str, float]] = {
-    "wiping": ("o", "#e41a1c", 1.12),
-    "mixing": ("s", "#ff7f00", 1.0),
-    "shaking": ("^", "w", 0.88),
+POINT_STYLE: dict[str, tuple[str, str]] = {
+    "wiping": ("o", "#e41a1c"),
+    "mixing": ("s", "#ff7f00"),
+    "shaking": ("^", "#e7298a"),
 }
 
 
-def plot_operating_points(ax: Axes, points: pd.DataFrame) -> Axes:
-    """Operating points on a stability map (:func:`plot_stability_map`): a white dashed line
-    at c = 1, and per task (:data:`POINT_STYLE`) each point at its measured slope with two
-    standard errors, filled where its trials converged and open where not.
+def plot_operating_points(
+    ax: Axes,
+    points: pd.DataFrame,
+    *,
+    observed: bool = True,
+    s_range: tuple[float, float] | None = None,
+) -> Axes:
+    """Operating points on a stability map (:func:`plot_stability_map`) at their true
+    coordinates: the measured slope, and c = 1 (the gains as run), with two standard errors
+    of the slope; a white dashed line at c = 1; each task by its marker and colour
+    (:data:`POINT_STYLE`).
+
+    ``observed``: the panel of the gain set the trials ran, whose points are filled where
+    the trials converged and open where not.  On another gain set's panel (``False``) the
+    same slopes are drawn as crosses, with no verdict: no trial ran those gains there.
+    ``s_range``: the slope axis; a point outside it is drawn at the axis' edge as an arrow
+    head with its slope written beside it.
 
     ``points``: rows of :func:`vfilc.book.beyond.operating_points` (``task, slope, slope_se,
     observed``), one gain set's.
     """
     ax.axhline(1.0, color="w", ls="--", lw=1)
-    for task, d in points.groupby("task"):
-        marker, color, y = POINT_STYLE[task]
-        conv = (d.observed == "converged").to_numpy()
-        for mask, face in ((conv, color), (~conv, "none")):
+    lo, hi = s_range if s_range is not None else (-math.inf, math.inf)
+    for task, d in points.groupby("task", sort=False):
+        marker, color = POINT_STYLE[task]
+        d = d[np.isfinite(d.slope.astype(float))]
+        inside = d[(d.slope >= lo) & (d.slope <= hi)]
+        conv = (inside.observed == "converged").to_numpy()
+        styles = (
+            ((conv, marker, color), (~conv, marker, "none"))
+            if observed
+            else ((np.ones(len(inside), bool), "x", color),)
+        )
+        labelled = False
+        for mask, mk, face in styles:
+            if not mask.any():
+                continue
             ax.errorbar(
-                d.slope[mask],
-                np.full(mask.sum(), y),
-                xerr=2 * d.slope_se[mask],
-                fmt=marker,
+                inside.slope[mask],
+                np.ones(int(mask.sum())),
+                xerr=2 * inside.slope_se[mask],
+                fmt=mk,
                 mfc=face,
                 mec=color,
                 ecolor=color,
                 ms=5,
                 lw=0.8,
-                label=task if face != "none" else None,
+                label=None if labelled else task,
             )
+            labelled = True
+        for s_out in d.slope[(d.slope < lo) | (d.slope > hi)]:
+            at, head, ha = (lo, "<", "left") if s_out < lo else (hi, ">", "right")
+            ax.plot([at], [1.0], head, color=color, ms=7, clip_on=False)
+            ax.annotate(f"{task} s = {s_out:.2f}", (at, 1.0), xytext=(0, 6),
+                        textcoords="offset points", ha=ha, fontsize=6, color=color)  # fmt: skip
     return ax
 
 
