@@ -349,3 +349,25 @@ def test_an_attempt_far_above_the_command_is_said_to_have_pressed_in_wiping_only
     text = departures("shaking", cmp.assign(task="shaking"), t.assign(f_cmd=2.0).replace(
         {"f_res": {3.1: 4.5}}))  # fmt: skip
     assert "measured above 4 Hz" in text and "eraser" not in text
+
+
+def test_the_references_range_is_said_once():
+    """When every reference at the command lies in [f, 2f], the line on the attempts there
+    already gives their range; a reference past 2f makes the whole range a line of its own."""
+    from vfilc.book.report import departures
+
+    def table(refs):
+        rows = [{"method": "vfilc", "condition": "c", "f_cmd": 1.4, "gain_set": "basic",
+                 "trial": 0, "n_iterations": len(refs), "attempt": 0, "iteration": i + 1,
+                 "f_ref": r, "f_res": 1.0 + 0.01 * i, "success": True, "failure": "",
+                 "complete": True} for i, r in enumerate(refs)]  # fmt: skip
+        return pd.DataFrame(rows)
+
+    cmp = _cmp(("all VFILC", "low rate", 90.0, 73.0, "%"))
+    text = departures("wiping", cmp, table([1.4, 1.8, 2.2]))
+    assert "**What else the run shows there:**" in text
+    assert "the 3 such attempts had references from 1.400 to 2.200 Hz" in text
+    assert "ranged from" not in text
+    text = departures("wiping", cmp, table([1.4, 1.8, 3.5]))
+    assert "the 2 such attempts had references from 1.400 to 1.800 Hz" in text
+    assert "The references the ILC asked for there ranged from 1.400 to 3.500 Hz." in text

@@ -696,8 +696,11 @@ def stability_agreement(points: pd.DataFrame, gain_set: str = "basic") -> str:
         text + " Tested against the theory's own number, the spectral radius rho: the error's "
         "decay per iteration (a line through log |error| over the iterations, errors above "
         f"twice the plant's noise) was measured at {len(meas)} "
-        f"{'point' if len(meas) == 1 else 'points'}{tested}. Measured [95 % interval over "
-        "trials] against rho: " + "; ".join(each) + "."
+        f"{'point' if len(meas) == 1 else 'points'}{tested}. Measured"
+        + (" [95 % interval over trials]" if len(with_iv) else "")
+        + " against rho: "
+        + "; ".join(each)
+        + "."
     )
 
 

@@ -541,10 +541,12 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
                     "only grows there, keeps raising the reference and the motion breaks up."
                 )
         hi_ref = vf.f_ref[np.isfinite(vf.f_ref)]
-        why.append(
-            f"The references the ILC asked for there ranged from {hi_ref.min():.3f} to "
-            f"{hi_ref.max():.3f} Hz."
-        )
+        span = (f"{hi_ref.min():.3f}", f"{hi_ref.max():.3f}")
+        said = top is not None and top.f_res < f_hi  # the line above gave near's range
+        if not (said and span == (f"{near.f_ref.min():.3f}", f"{near.f_ref.max():.3f}")):
+            why.append(
+                f"The references the ILC asked for there ranged from {span[0]} to {span[1]} Hz."
+            )
         wild = ok[ok.f_res > 2.0 * f_hi]
         if len(wild):
             n, before = len(wild), int((wild.iteration < wild.n_iterations).sum())
@@ -608,5 +610,5 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
             else f"VFILC's failed attempts at {f_hi:g} Hz: {kinds} (of {len(vf)})."
         )
     if why:
-        text += "\n\n**What in the run explains it:** " + " ".join(why)
+        text += "\n\n**What else the run shows there:** " + " ".join(why)
     return text
