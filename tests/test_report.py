@@ -81,7 +81,9 @@ def test_findings_state_the_computed_numbers():
     e = error_table(t).set_index("gain_set").loc["basic"]
     assert f"{e['|e| iteration 1']:.3f} Hz" in text and f"{e['|e| last iteration']:.3f} Hz" in text
     assert "Every VFILC trial reached its last iteration" in text
-    assert "large_kd" in text and "observed:" in text
+    assert "large_kd" in text
+    # each verdict says what it rests on: 3 trials of 10 iterations, windows of 3
+    assert "observed (over 3 trials, the first 3 iterations against the last 3): " in text
     # basic trial 1 stops: one on retries, or unrun on a reference that is not positive
     t = t[~((t.gain_set == "basic") & (t.trial == 1) & (t.iteration > 1))].copy()
     t.loc[(t.gain_set == "basic") & (t.trial == 1), "complete"] = False
@@ -371,3 +373,21 @@ def test_the_references_range_is_said_once():
     text = departures("wiping", cmp, table([1.4, 1.8, 3.5]))
     assert "the 2 such attempts had references from 1.400 to 1.800 Hz" in text
     assert "The references the ILC asked for there ranged from 1.400 to 3.500 Hz." in text
+
+
+def test_a_change_from_an_error_within_the_noise_is_given_in_hz():
+    """0.001 to 0.007 Hz is '562 % larger' as a percentage; within three times a 0.004 Hz
+    spread of f_res, the line gives the change in Hz instead."""
+    from vfilc.book.report import _error_line
+
+    r = pd.Series({"f_cmd": 1.0, "condition": "water10ml", "reduction (%)": -600.0,
+                   "trials at iteration 1": 2, "trials at last iteration": 2, "trials": 2,
+                   "last iteration": 4, "paired trials": 2, "|e| iteration 1": 0.001,
+                   "|e| last iteration": 0.007, "|e| iteration 1, all": 0.001,
+                   "|e| last iteration, all": 0.007, "non-VFIL trials": 2,
+                   "|e| non-VFIL": 0.2})  # fmt: skip
+    assert "the error 600 % larger" in _error_line(r)
+    text = _error_line(r, noise=0.004)
+    assert "a change of +0.006 Hz (plain VFIL's error is within three times the 0.004 Hz" in text
+    assert "%" not in text.split("non-VFIL")[0].replace("within three times", "")
+    assert "the error 600 % larger" in _error_line(r, noise=0.0001)  # far above the noise

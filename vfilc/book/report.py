@@ -200,10 +200,10 @@ def convergence_table(table: pd.DataFrame, task: str) -> pd.DataFrame:
             if len(errs) and est is not None and errs.iteration.nunique() >= 3:
                 obs = classify_convergence(errs, noise)
                 row.update({"observed": obs.verdict, "sign flips": obs.flip_fraction,
-                            "late RMS error": obs.rms_late})  # fmt: skip
+                            "late RMS error": obs.rms_late, "window": obs.k})  # fmt: skip
             else:
                 row.update({"observed": "too few iterations", "sign flips": math.nan,
-                            "late RMS error": math.nan})  # fmt: skip
+                            "late RMS error": math.nan, "window": 0})  # fmt: skip
             spread = ok[ok.iteration >= max(2, ok.iteration.max() - 2)].groupby("iteration")
             row["late spread (Hz)"] = float(spread.f_res.std().mean()) if len(ok) else math.nan
             rows.append(row)
@@ -234,13 +234,21 @@ def _change(reduction: float) -> str:
     )
 
 
-def _error_line(r: pd.Series) -> str:
+def _error_line(r: pd.Series, noise: float = math.nan) -> str:
     """One setting of :func:`error_table`: the all-trial errors with their n, and the paired
-    ones beside them where the pairing leaves trials out."""
+    ones beside them where the pairing leaves trials out.  Where plain VFIL's error is
+    within three times ``noise`` (f_res's spread at the command), a percentage of it says
+    little, so the change is given in Hz instead."""
     red = r["reduction (%)"]
     n1, nN, n, last = (int(r["trials at iteration 1"]), int(r["trials at last iteration"]),
                        int(r.trials), int(r["last iteration"]))  # fmt: skip
     paired, both = _change(red), int(r["paired trials"])
+    e1, eN = float(r["|e| iteration 1"]), float(r["|e| last iteration"])
+    if paired and math.isfinite(noise) and e1 <= 3 * noise and math.isfinite(eN):
+        paired = (
+            f"a change of {eN - e1:+.3f} Hz (plain VFIL's error is within three times the "
+            f"{noise:.3f} Hz spread of f_res at the command, so a percentage of it says little)"
+        )
     line = f"* **{r.f_cmd:g} Hz, {r.condition}**: "
     if both == n1 == nN:
         line += (
@@ -280,7 +288,7 @@ def findings(task: str, table: pd.DataFrame) -> str:
     out = []
     # 1. the error, first to last iteration, basic gains
     for _, r in err[err.gain_set == "basic"].iterrows():
-        out.append(_error_line(r))
+        out.append(_error_line(r, fixed_reference_noise(table, r.f_cmd, r.condition)))
     text = (
         "**The error over the iterations** (basic gains; the mean over every trial that "
         "succeeded at an iteration, and, where fewer trials reached the last iteration than "
@@ -336,11 +344,18 @@ def findings(task: str, table: pd.DataFrame) -> str:
         if not math.isfinite(r.slope):
             continue
         flips = r["sign flips"]
+        k, n = int(r.get("window", 0) or 0), int(r.trials)
+        basis = (
+            f" (over {n} trial{'' if n == 1 else 's'}, the first {k} iteration"
+            f"{'' if k == 1 else 's'} against the last {k})"
+            if k
+            else ""
+        )
         lines.append(
             f"* {r.f_cmd:g} Hz, {r.condition}, {r.gain_set}: slope "
             f"{_plus_minus(r.slope, r.slope_se)}, spectral radius {r.rho:.2f} "
             f"(predicted: {r.predicted}); "
-            f"observed: {r.observed.replace('_', ' ')}"
+            f"observed{basis}: {r.observed.replace('_', ' ')}"
             + (
                 f", the error changed sign in {100 * flips:.0f} % of successive iterations"
                 if math.isfinite(flips)
@@ -353,7 +368,13 @@ def findings(task: str, table: pd.DataFrame) -> str:
             "\n\n**Convergence against the plant's measured slope** "
             "$s = \\mathrm{d}f^{res}/\\mathrm{d}f^{ref}$ (least squares over every "
             "successful attempt at the command; the ILC chapter's recursion converges where "
-            "the spectral radius is below 1):\n\n" + "\n".join(lines)
+            "the spectral radius is below 1). The observed verdict is "
+            "`vfilc.ilc.stability.classify_convergence`'s: the RMS error of the trials' first "
+            "third of the iterations against their last third (at least one each), *diverging* "
+            "where it grew by more than three times the noise of f_res at the command, "
+            "*converged* where the late error is within it, else *oscillating* or *not "
+            "settled* by the error's sign changes. With few trials and iterations it rests on "
+            "little; the basis is given with each:\n\n" + "\n".join(lines)
         )
     return text
 
