@@ -373,8 +373,15 @@ def test_the_protocol_on_another_training_reuses_its_store_and_writes_its_own_ta
         norms = [Normalizer().fit(rng.normal(size=(9, n))) for n in (22, 42)]
         save_model(path, VFILCNet(hidden=8, num_layers=1), *norms, {"epochs_run": 1, **meta})
         models[method] = str(path)
-    # every trial of the protocol is in the store already: none may run again
-    specs, config = _protocol_stage("wiping", check_profile("ci"), models, 0, tmp_path)
+    # every trial of the second training is in the store already: none may run again.  Its
+    # trajectories and states have a folder of their own: with the protocol's names, in the
+    # protocol's folder, they would overwrite what the chapters' figures and videos read
+    own = tmp_path / "trajectories" / "trainings" / "wiping_training3"
+    specs, config = _protocol_stage("wiping", check_profile("ci"), models, 0, tmp_path,
+                                    traj_dir=own)  # fmt: skip
+    protocol, _ = _protocol_stage("wiping", check_profile("ci"), models, 0, tmp_path)
+    assert {s.trajectory_dir for s in specs} == {str(own)}
+    assert {s.trajectory_dir for s in protocol} == {str(tmp_path / "trajectories" / "wiping")}
     store = trials_store(specs, tmp_path / "trials", "wiping", config)
     for k, spec in enumerate(specs):
         store.save(trial_name(spec), pd.DataFrame({"method": [spec.method], "trial": spec.trial,

@@ -153,13 +153,17 @@ def _run_protocol(
     prof = check_profile(profile)
     check_model_paths(spec.name, model_paths)
     root = out_dir if out_dir is not None else DATA_DIR / "results"
-    out, columns = root / spec.name, None
+    out, columns, traj = root / spec.name, None, None
     if another_training:
         from vfilc.learning.training import training_seed
 
         tseed = training_seed(model_paths["vfilc"])
-        out, columns = root / "trainings" / f"{spec.name}_training{tseed}", {"training_seed": tseed}
-    specs, config = _protocol_stage(spec.name, prof, model_paths, seed, root)
+        name = f"{spec.name}_training{tseed}"
+        out, columns = root / "trainings" / name, {"training_seed": tseed}
+        # its trials have the protocol's names: in the protocol's folder their trajectories
+        # and states would overwrite those the chapters' figures and videos read
+        traj = root / "trajectories" / "trainings" / name
+    specs, config = _protocol_stage(spec.name, prof, model_paths, seed, root, traj_dir=traj)
     return run_stage(specs, root / "trials", spec.name, config,
                      parquet=out.with_suffix(".parquet"), csv=out.with_suffix(".csv"),
                      columns=columns, workers=workers, address=address,
@@ -167,11 +171,18 @@ def _run_protocol(
 
 
 def _protocol_stage(
-    task: str, prof: Profile, model_paths: dict[str, str], seed: int, root: Path
+    task: str,
+    prof: Profile,
+    model_paths: dict[str, str],
+    seed: int,
+    root: Path,
+    *,
+    traj_dir: Path | None = None,
 ) -> tuple[list[TrialSpec], dict[str, Any]]:
     """The specs and the store configuration of :func:`run_protocol` (stored under
-    ``root / "trials" / task``), for it and for the stages that read its trials."""
-    traj_dir = root / "trajectories" / task
+    ``root / "trials" / task``), for it and for the stages that read its trials; the
+    trajectories go to ``traj_dir`` (default ``root / "trajectories" / task``)."""
+    traj_dir = traj_dir if traj_dir is not None else root / "trajectories" / task
     specs = protocol_specs(task, prof, model_paths, seed=seed, trajectory_dir=str(traj_dir))
     return specs, {"task": task, "profile": prof, "seed": seed}
 
