@@ -271,6 +271,96 @@ def test_render_video_refuses_bad_arguments_before_rendering(tmp_path, tiny):
     assert not list(tmp_path.iterdir())
 
 
+def test_grid_puts_each_panel_in_its_cell_row_by_row_and_leaves_the_spare_cell_white(
+    tmp_path, tiny
+):
+    w, h = SIZE
+    xs = [-0.2, 0.0, 0.2]  # the red box somewhere else in each panel
+    panels = [render.Panel(tiny, rollout([x] * 4), f"p{j}", top_camera()) for j, x in enumerate(xs)]
+    v = render.render_video(panels, tmp_path / "grid.mp4", size=SIZE, columns=2, show_time=False)
+    assert (v.width, v.height) == (2 * w + 4, 2 * h + 4)
+    meta, frames = decode(v.path)
+    assert tuple(meta["size"]) == (2 * w + 4, 2 * h + 4) and frames.shape[1:3] == (
+        2 * h + 4,
+        2 * w + 4,
+    )
+    poster = np.asarray(Image.open(v.poster).convert("RGB"))  # the canvas itself, lossless
+    alone = [render.render_frames(tiny, rollout([x]), top_camera(), SIZE)[0] for x in xs]
+    for (col, row), img in zip([(0, 0), (w + 4, 0), (0, h + 4)], alone, strict=True):
+        cell = poster[row : row + h, col : col + w]
+        np.testing.assert_allclose(centroid(cell, 0), centroid(img, 0), atol=1.0)
+        # the cell is the panel's own picture (its title band aside)
+        assert np.abs(cell[h // 4 :].astype(int) - img[h // 4 :]).mean() < 1.0
+    assert np.all(poster[h + 4 :, w + 4 :] == 255)  # the spare cell
+    assert np.all(poster[:, w : w + 4] == 255) and np.all(poster[h : h + 4] == 255)  # the gaps
+
+
+def test_the_default_layout_is_one_row_and_one_column_stacks(tmp_path, tiny):
+    one = [render.Panel(tiny, rollout([0.1] * 3), "one", top_camera(), note="n")]
+    a = render.render_video(one, tmp_path / "a.mp4", size=SIZE)
+    b = render.render_video(one, tmp_path / "b.mp4", size=SIZE, columns=1)
+    assert (a.width, a.height) == (b.width, b.height) == SIZE
+    assert np.array_equal(np.asarray(Image.open(a.poster)), np.asarray(Image.open(b.poster)))
+    two = one + [render.Panel(tiny, rollout([-0.1] * 3), "two", top_camera())]
+    row = render.render_video(two, tmp_path / "row.mp4", size=SIZE)
+    col = render.render_video(two, tmp_path / "col.mp4", size=SIZE, columns=1)
+    assert (row.width, row.height) == (2 * SIZE[0] + 4, SIZE[1])
+    assert (col.width, col.height) == (SIZE[0], 2 * SIZE[1] + 4)
+    pr, pc = (np.asarray(Image.open(v.poster).convert("RGB")) for v in (row, col))
+    w, h = SIZE
+    assert np.array_equal(pr[:, :w], pc[:h]) and np.array_equal(pr[:, w + 4 :], pc[h + 4 :])
+
+
+def test_grid_layout_rounds_odd_frames_up_to_even_sizes():
+    assert render.grid_layout(3, (160, 120), 2) == (
+        324,
+        244,
+        [(0, 0), (164, 0), (0, 124), (164, 124)],
+    )
+    assert render.grid_layout(1, (160, 120)) == (160, 120, [(0, 0)])
+    assert render.grid_layout(3, (18, 20), 3)[:2] == (62, 20)  # 3 * 18 + 2 * 4 = 62
+    assert render.grid_layout(3, (18, 18), 1)[:2] == (18, 62)
+
+
+def test_the_legend_is_written_in_the_spare_cell(tmp_path, tiny):
+    w, h = SIZE
+    panels = [render.Panel(tiny, rollout([x] * 2), "p", top_camera()) for x in (-0.1, 0.0, 0.1)]
+    v = render.render_video(panels, tmp_path / "l.mp4", size=SIZE, columns=2,
+                            legend=["# trial 0", "VFIL: stopped on grasp_lost"])  # fmt: skip
+    cell = np.asarray(Image.open(v.poster).convert("RGB"))[h + 4 :, w + 4 :].astype(int)
+    dark = cell.max(axis=-1) < 100
+    assert dark[: h // 4].sum() > 30  # the heading and the line, dark on white at the top
+    assert not dark[h // 2 :].any() and np.all(cell[h // 2 :] == 255)
+
+    def text_lines(lines: list[str]) -> int:
+        rows = np.nonzero((render.legend_cell(lines, SIZE).max(axis=-1) < 100).any(axis=1))[0]
+        return 1 + int((np.diff(rows) > 1).sum())  # bands of rows with ink
+
+    assert text_lines(["a few words"]) == 1
+    assert text_lines(["a few words " * 3]) == 2  # one paragraph, wrapped at a word
+    assert text_lines(["a few words", "more"]) == 2  # two paragraphs
+
+
+def test_grid_and_legend_refuse_bad_arguments_before_rendering(tmp_path, tiny):
+    panels = [render.Panel(tiny, rollout([0.0, 0.1]), "p", top_camera())] * 3
+    for bad in (0, 4, 1.5, True, "2", -1):
+        with pytest.raises(ConfigError, match=r"columns must be an integer from 1 to the number "
+                           r"of panels \(3\)"):  # fmt: skip
+            render.render_video(panels, tmp_path / "clip.mp4", size=SIZE, columns=bad)
+    with pytest.raises(ConfigError, match="a legend needs a spare cell: 3 panels in one row"):
+        render.render_video(panels, tmp_path / "clip.mp4", size=SIZE, legend=["x"])
+    with pytest.raises(ConfigError, match="a legend needs a spare cell: 3 panels in 3 columns"):
+        render.render_video(panels, tmp_path / "clip.mp4", size=SIZE, columns=3, legend=["x"])
+    with pytest.raises(ConfigError, match="legend must be a sequence of strings"):
+        render.render_video(panels, tmp_path / "clip.mp4", size=SIZE, columns=2, legend="x")
+    with pytest.raises(ConfigError, match=r"the legend does not fit in a 160 x 120 cell"):
+        render.render_video(panels, tmp_path / "clip.mp4", size=SIZE, columns=2,
+                            legend=["many words here"] * 20)  # fmt: skip
+    with pytest.raises(ConfigError, match="does not fit"):
+        render.legend_cell(["a" * 80], SIZE)  # one word wider than the cell
+    assert not list(tmp_path.iterdir())
+
+
 @pytest.mark.slow
 def test_a_wiping_scene_stepped_with_zero_control_becomes_a_clip(tmp_path):
     from vfilc.sim.tasks import make_task

@@ -4,7 +4,8 @@ A video is made from rollouts (:mod:`vfilc.sim.rollout`) alone, so no run is rep
 :class:`SceneRenderer` puts a state into a private copy of the model (forward kinematics
 only) and renders it offscreen with :class:`mujoco.Renderer` (set ``MUJOCO_GL=egl`` or
 ``osmesa`` before mujoco is first imported on a machine without a display);
-:func:`render_video` lays one or more :class:`Panel` s side by side, writes the title, the
+:func:`render_video` lays one or more :class:`Panel` s side by side (or in a grid of
+``columns``, with a text legend in a spare cell), writes the title, the
 time and a note (e.g. the measured f_res) on every frame with Pillow, and encodes an H.264
 MP4 (yuv420p, ``+faststart``, playable in every browser) through imageio-ffmpeg, with a PNG
 poster frame beside it."""
@@ -48,6 +49,8 @@ __all__ = [
     "Panel",
     "Video",
     "render_video",
+    "grid_layout",
+    "legend_cell",
 ]
 
 
@@ -380,6 +383,71 @@ class Video:
 _GAP = 4  # pixels between panels
 
 
+def grid_layout(
+    n_panels: int, size: tuple[int, int], columns: int | None = None
+) -> tuple[int, int, list[tuple[int, int]]]:
+    """(frame width, frame height, the (column, row) pixel of each cell's top left corner)
+    of ``n_panels`` cells of ``size`` filled row by row, ``columns`` to a row (default: all
+    in one row), :data:`_GAP` pixels between cells; the frame is rounded up to even sizes
+    (yuv420p).  The cells beyond ``n_panels`` of the last row are the spare ones."""
+    if not isinstance(n_panels, int) or isinstance(n_panels, bool) or n_panels < 1:
+        raise ConfigError(f"n_panels must be a positive integer, got {n_panels!r}")
+    w, h = _check_size(size)
+    if columns is None:
+        columns = n_panels
+    if not isinstance(columns, int) or isinstance(columns, bool) or not 1 <= columns <= n_panels:
+        raise ConfigError(
+            f"columns must be an integer from 1 to the number of panels ({n_panels}), or None "
+            f"for one row, got {columns!r}"
+        )
+    n_cells = -(-n_panels // columns) * columns
+    cells = [((k % columns) * (w + _GAP), (k // columns) * (h + _GAP)) for k in range(n_cells)]
+    rows = n_cells // columns
+    total_w = columns * w + (columns - 1) * _GAP
+    total_h = rows * h + (rows - 1) * _GAP
+    return total_w + total_w % 2, total_h + total_h % 2, cells
+
+
+def legend_cell(lines: Sequence[str], size: tuple[int, int]) -> np.ndarray:
+    """A white cell of ``size`` with ``lines`` in dark text, each a paragraph wrapped at its
+    words to the cell's width, in the size of a panel's notes (:func:`label_frame`); a
+    paragraph that begins with ``"# "`` is a heading (the titles' size).  A text that does not
+    fit is refused."""
+    from PIL import Image, ImageDraw
+
+    w, h = _check_size(size)
+    if isinstance(lines, str) or not all(isinstance(s, str) for s in lines):
+        raise ConfigError(
+            f"legend must be a sequence of strings (one per paragraph), got {lines!r}"
+        )
+    big, small = _font(max(10, round(h / 15))), _font(max(9, round(h / 19)))
+    pad = max(3, round(h / 80))
+    pic = Image.new("RGB", (w, h), (255, 255, 255))
+    draw = ImageDraw.Draw(pic)
+    x, y, width = 3 * pad, 3 * pad, w - 6 * pad
+    for para in lines:
+        font = big if para.startswith("# ") else small
+        words, row = (para[2:] if para.startswith("# ") else para).split(), ""
+        rows = []
+        for word in words:
+            trial = f"{row} {word}" if row else word
+            if row and draw.textlength(trial, font=font) > width:
+                rows.append(row)
+                row = word
+            else:
+                row = trial
+        rows.append(row)
+        for text in rows:
+            if draw.textlength(text, font=font) > width or y + font.size > h - 2 * pad:
+                raise ConfigError(
+                    f"the legend does not fit in a {w} x {h} cell (at {text!r}): shorten it"
+                )
+            draw.text((x, y), text, font=font, fill=(20, 20, 20))
+            y += font.size + pad
+        y += 2 * pad
+    return np.asarray(pic)
+
+
 def check_mp4_path(path: Path | str) -> Path:
     p = Path(path)
     if p.suffix != ".mp4":
@@ -398,10 +466,16 @@ def render_video(
     preset: str = VIDEO_PRESET,
     poster_time: float | None = None,
     show_time: bool = True,
+    columns: int | None = None,
+    legend: Sequence[str] = (),
     **renderer_options: Any,
 ) -> Video:
-    """Render ``panels`` side by side (each ``size``) into an H.264 MP4 at ``path``, with
-    a PNG poster of the same name.
+    """Render ``panels`` (each ``size``) into an H.264 MP4 at ``path``, with a PNG poster of
+    the same name.
+
+    The panels fill a grid row by row, ``columns`` to a row (default: all side by side), 4
+    pixels between cells (:func:`grid_layout`); a spare cell of the last row is white, the
+    first one holding ``legend`` (:func:`legend_cell`) if given.
 
     The clip covers ``start`` to ``start + duration`` of the rollouts' time (default: from
     the earliest first state to the latest last one) at the rollouts' common fps; a panel
@@ -435,6 +509,16 @@ def render_video(
         duration = t_end - t0
     if not (isinstance(duration, int | float) and 0 < duration <= 600):
         raise ConfigError(f"duration must be in (0, 600] s, got {duration!r}")
+    total_w, total_h, cells = grid_layout(len(panels), (w, h), columns)
+    spare = cells[len(panels) :]
+    legend_img = None
+    if isinstance(legend, str) or len(legend):
+        if not spare:
+            rows = "one row" if columns is None else f"{columns} columns"
+            raise ConfigError(
+                f"a legend needs a spare cell: {len(panels)} panels in {rows} leave none"
+            )
+        legend_img = legend_cell(legend, (w, h))
     n_frames = max(1, round(float(duration) * fps))
     poster_k = n_frames // 2 if poster_time is None else round((poster_time - t0) * fps)
     if not 0 <= poster_k < n_frames:
@@ -442,8 +526,6 @@ def render_video(
             f"poster_time {poster_time!r} is outside the clip [{t0}, {t0 + duration})"
         )
 
-    total_w = len(panels) * w + (len(panels) - 1) * _GAP
-    total_w += total_w % 2
     renderers: dict[int, SceneRenderer] = {}
     poster = out.with_suffix(".png")
     tmp = out.with_name(f".tmp-{out.name}")
@@ -454,7 +536,10 @@ def render_video(
     def frames() -> Iterator[np.ndarray]:
         nonlocal n_renders
         shown: list[tuple[int, bool] | None] = [None] * len(panels)
-        canvas = np.full((h, total_w, 3), 255, dtype=np.uint8)
+        canvas = np.full((total_h, total_w, 3), 255, dtype=np.uint8)
+        if legend_img is not None:
+            x, y = spare[0]
+            canvas[y : y + h, x : x + w] = legend_img
         for k in range(n_frames):
             t = t0 + k / fps
             for j, p in enumerate(panels):
@@ -479,8 +564,10 @@ def render_video(
                 if show_time:
                     lines.append(f"t {ro.times[i]:5.2f} s" + ("  (ended)" if ended else ""))
                 lines.append(p.end_note if ended and p.end_note else p.note_at(i))
-                x = j * (w + _GAP)
-                canvas[:, x : x + w] = label_frame(img, title=p.title, lines=lines, anchors=anchors)
+                x, y = cells[j]
+                canvas[y : y + h, x : x + w] = label_frame(
+                    img, title=p.title, lines=lines, anchors=anchors
+                )
                 shown[j] = (i, ended)
                 timing["text"] += time.perf_counter() - tac
             if k == poster_k:
@@ -495,7 +582,7 @@ def render_video(
                 renderers[id(m)] = SceneRenderer(m, (w, h), **renderer_options)
         writer = imageio_ffmpeg.write_frames(
             str(tmp),
-            (total_w, h),
+            (total_w, total_h),
             fps=fps,
             codec="libx264",
             pix_fmt_in="rgb24",
@@ -530,7 +617,7 @@ def render_video(
         out,
         poster,
         total_w,
-        h,
+        total_h,
         fps,
         n_frames,
         n_renders,
