@@ -556,3 +556,127 @@ def test_built_book_has_the_video_and_its_poster(tmp_path, monkeypatch, clip):
     assert info.video_codecs == ("avc1",) and info.duration_s > 0
     assert (page.parent / refs[0].poster).resolve().is_file()
     assert videos.built_video_problems(site) == (1, [])
+
+
+# --- the comparison clip: which attempts, and what the text says of them ----------------------
+
+
+def attempts_table(vfilc_rows, non_vfil_rows, *, f_cmd=1.4, condition="h10cm", n_iterations=4):
+    """A results table of the wiping trial the chapter's clip shows (ci: trial 0 at 1.4 Hz on
+    h10cm), from ``(iteration, attempt, f_res or a failure)`` per attempt, with a row of
+    another trial that must not be picked up."""
+    import pandas as pd
+
+    def row(method, gain_set, it, at, what, trial=0):
+        ok = not isinstance(what, str)
+        return dict(method=method, condition=condition, f_cmd=f_cmd, gain_set=gain_set,
+                    trial=trial, iteration=it, attempt=at, f_ref=f_cmd,
+                    f_res=float(what) if ok else float("nan"), success=ok,
+                    failure="" if ok else what, n_iterations=n_iterations)  # fmt: skip
+
+    rows = [row("vfilc", "basic", *r) for r in vfilc_rows]
+    rows += [row("non_vfil", "none", *r) for r in non_vfil_rows]
+    rows += [row("vfilc", "basic", 1, 0, 9.99, trial=1), row("vfilc", "high", 1, 0, 8.88)]
+    return pd.DataFrame(rows).sample(frac=1.0, random_state=0)  # in no particular order
+
+
+def test_the_caption_says_what_each_attempt_did_from_the_table():
+    from vfilc.media import clips
+
+    table = attempts_table(
+        [(1, 0, 1.25), (2, 0, "speed_limit"), (2, 1, 1.10), (3, 0, 1.12), (4, 0, "grasp_lost")],
+        [(1, 0, "grasp_lost"), (1, 1, 0.90)],
+    )
+    shown = clips.shown_attempts("wiping", "ci", table)
+    assert [a.title for a in shown] == ["VFIL (iteration 1)", "VFILC (iteration 3)", "non-VFIL"]
+    assert [a.key for a in shown] == [(1, 0), (3, 0), (1, 0)]
+    text = clips.clip_summary("wiping", "ci", table)
+    assert text.startswith("The wiping task, trial 0 at 1.4 Hz on h10cm, VFILC with the basic")
+    assert "VFIL (iteration 1): reached f_res 1.25 Hz, 89 % of the 1.4 Hz command." in text
+    assert (
+        "VFILC (iteration 3), its last successful attempt: reached f_res 1.12 Hz, 80 % of the "
+        "1.4 Hz command." in text
+    )
+    assert (
+        "non-VFIL: stopped on grasp_lost; its retry 1 (not shown) reached f_res 0.90 Hz, 64 % of "
+        "the 1.4 Hz command." in text
+    )
+    assert text.endswith(
+        "VFILC's iteration 3 is slower than VFIL's (1.12 against 1.25 Hz) and no closer to the "
+        "1.4 Hz command."
+    )
+    assert "9.99" not in text and "8.88" not in text  # another trial, another gain set
+    assert clips.clip_legend(shown) == [
+        "# trial 0 at 1.4 Hz, h10cm",
+        "VFIL (iteration 1): f_res 1.25 Hz, 89 % of the command",
+        "VFILC (iteration 3): f_res 1.12 Hz, 80 % of the command",
+        "non-VFIL: stopped on grasp_lost; retry 1: f_res 0.90 Hz, 64 % of the command",
+    ]
+
+
+def test_the_caption_of_a_trial_that_never_got_past_its_first_iteration():
+    from vfilc.media import clips
+
+    failed = [(1, a, "grasp_lost") for a in range(3)] + [(1, 3, "speed_limit")]
+    table = attempts_table(failed, [(1, 0, 0.9)])
+    vfil, vfilc, _ = clips.shown_attempts("wiping", "ci", table)
+    assert (vfil.title, vfilc.title) == ("VFIL (iteration 1)", "VFILC (iteration 1, retry 3)")
+    text = clips.clip_summary("wiping", "ci", table)
+    assert (
+        "VFIL (iteration 1): stopped on grasp_lost; its retries 1 to 3 stopped too (grasp_lost 2, "
+        "speed_limit 1)." in text
+    )
+    assert (
+        "VFILC (iteration 1, retry 3), the trial's last attempt, as none succeeded: stopped on "
+        "speed_limit; the trial ended there, out of retries, in iteration 1 of 4." in text
+    )
+    assert text.endswith("Of the three attempts shown only non-VFIL succeeded.")
+    faster = attempts_table([(1, 0, 1.0), (2, 0, 1.3)], [(1, 0, 1.35)])
+    assert clips.clip_summary("wiping", "ci", faster).endswith(
+        "VFILC's iteration 2 is faster than VFIL's (1.30 against 1.00 Hz) and closer to the "
+        "1.4 Hz command, and slower than non-VFIL's (1.35 Hz)."
+    )
+    once = attempts_table([(1, 0, "grasp_lost")], [(1, 0, "grasp_lost")], n_iterations=1)
+    assert clips.clip_summary("wiping", "ci", once).endswith(
+        "VFILC shows the same attempt as VFIL: the trial never got past it."
+    )
+
+
+def test_the_caption_refuses_a_table_without_the_trial():
+    from vfilc.media import clips
+
+    table = attempts_table([(1, 0, 1.2)], [(1, 0, 0.9)])
+    with pytest.raises(ConfigError, match="has no rows of trial wiping_non_vfil_h10cm_1.4Hz"):
+        clips.clip_summary("wiping", "ci", table[table.method == "vfilc"])
+    with pytest.raises(ConfigError, match=r"lacks the columns \['failure'\]"):
+        clips.clip_summary("wiping", "ci", table.drop(columns="failure"))
+    with pytest.raises(ConfigError, match="table must be a results table"):
+        clips.clip_summary("wiping", "ci", table.to_dict())
+
+
+@pytest.mark.slow
+def test_trial_clip_is_a_two_by_two_grid_with_the_legend(tmp_path):
+    from vfilc.media import clips
+    from vfilc.runs.experiment import states_path
+    from vfilc.sim.tasks import make_task
+
+    table = attempts_table([(1, 0, 1.25), (2, 0, 1.12)], [(1, 0, "grasp_lost"), (1, 1, 0.9)])
+    shown = clips.shown_attempts("wiping", "ci", table, results_dir=tmp_path)
+    for a in shown:
+        env = make_task("wiping", a.spec.condition, mode="autonomous", seed=a.spec.seed)
+        q = np.repeat(env.data.qpos[None], 5, axis=0)
+        f_res = None if not a.row.success else float(a.row.f_res)
+        meta = {"f_ref": 1.4, "f_res": f_res, "failure": "" if a.row.success else a.row.failure}
+        ro = rollouts.Rollout.from_model(env.model, np.arange(5) / 25, q, fps=25, meta=meta)
+        path = states_path(a.spec, int(a.row.iteration), int(a.row.attempt))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rollouts.save_rollout(path, ro)
+    v = clips.trial_clip("wiping", "ci", table, results_dir=tmp_path, out_dir=tmp_path / "v")
+    w, h = clips.TRIAL_PANEL_SIZE
+    assert (v.width, v.height) == (2 * w + 4, 2 * h + 4) and v.n_frames == 5
+    assert v.path.name == "wiping_1.4Hz_vfil_vfilc_nonvfil.mp4"
+    poster = np.asarray(Image.open(v.poster).convert("RGB")).astype(int)
+    legend = poster[h + 4 :, w + 4 :]
+    assert (legend.max(axis=-1) < 100).sum() > 500  # the legend's text, dark on white
+    assert np.all(legend[-h // 4 :] == 255)
+    assert np.abs(poster[:h, :w] - poster[h + 4 :, :w]).mean() < 20  # scenes in three cells

@@ -234,7 +234,8 @@ class TaskChapter:
 
     def videos(self) -> list[tuple[Any, str]]:
         """The chapter's two clips with their captions: a demonstration, and one trial's
-        plain VFIL, last VFILC iteration and non-VFIL baseline (rendered from kept states)."""
+        plain VFIL, last VFILC iteration and non-VFIL baseline (rendered from kept states),
+        its caption saying what each of the three attempts did (from the table)."""
         from vfilc.media.clips import clip_summary, demo_clip, trial_clip
         from vfilc.runs.demos import video_demo
 
@@ -246,7 +247,7 @@ class TaskChapter:
             f"{shown.frequency:g} Hz): the operator moves the leader, the follower does the task."
         )
         trials = trial_clip(task, name, self.table)
-        return [(demo, demo_caption), (trials, f"The {task} task, {clip_summary(task)}.")]
+        return [(demo, demo_caption), (trials, clip_summary(task, name, self.table))]
 
     # --- what it shows, and the paper -------------------------------------------------
 
