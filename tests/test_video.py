@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -654,8 +655,26 @@ def test_the_caption_refuses_a_table_without_the_trial():
         clips.clip_summary("wiping", "ci", table.to_dict())
 
 
+def test_a_states_file_of_another_run_of_the_trial_is_refused():
+    from vfilc.media import clips
+
+    table = attempts_table([(1, 0, 1.2), (1, 1, "grasp_lost")], [(1, 0, 0.9)])
+    ok, bad = (table[(table.method == "vfilc") & (table.trial == 0) & (table.attempt == a)
+                     & (table.gain_set == "basic")].iloc[0] for a in (0, 1))  # fmt: skip
+    clips.check_states({"f_ref": 1.4, "f_res": 1.2, "failure": ""}, ok, "a.npz")
+    clips.check_states({"f_ref": 1.4, "f_res": None, "failure": "grasp_lost"}, bad, "b.npz")
+    clips.check_states({}, ok, "old.npz")  # written before the states kept their meta
+    with pytest.raises(ConfigError, match=r"a\.npz is not the attempt.*f_res 1\.3 Hz where the "
+                       r"table has 1\.2 Hz.*written over it"):  # fmt: skip
+        clips.check_states({"f_ref": 1.4, "f_res": 1.3, "failure": ""}, ok, "a.npz")
+    with pytest.raises(ConfigError, match="failure 'none' where the table has 'grasp_lost'"):
+        clips.check_states({"f_ref": 1.4, "f_res": 1.1, "failure": ""}, bad, "b.npz")
+    with pytest.raises(ConfigError, match=r"f_ref 1\.5 Hz where the table has 1\.4 Hz"):
+        clips.check_states({"f_ref": 1.5, "f_res": None, "failure": "grasp_lost"}, bad, "b.npz")
+
+
 @pytest.mark.slow
-def test_trial_clip_is_a_two_by_two_grid_with_the_legend(tmp_path):
+def test_trial_clip_is_a_two_by_two_grid_with_the_legend_and_refuses_foreign_states(tmp_path):
     from vfilc.media import clips
     from vfilc.runs.experiment import states_path
     from vfilc.sim.tasks import make_task
@@ -680,3 +699,7 @@ def test_trial_clip_is_a_two_by_two_grid_with_the_legend(tmp_path):
     assert (legend.max(axis=-1) < 100).sum() > 500  # the legend's text, dark on white
     assert np.all(legend[-h // 4 :] == 255)
     assert np.abs(poster[:h, :w] - poster[h + 4 :, :w]).mean() < 20  # scenes in three cells
+    ro = rollouts.load_rollout(path)  # the non-VFIL attempt's, now from another run
+    rollouts.save_rollout(path, dataclasses.replace(ro, meta={**ro.meta, "failure": ""}))
+    with pytest.raises(ConfigError, match="written over it"):
+        clips.trial_clip("wiping", "ci", table, results_dir=tmp_path, out_dir=tmp_path / "v")

@@ -18,6 +18,7 @@ computed from the same table rows as the clip.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ __all__ = [
     "ShownAttempt",
     "clip_legend",
     "clip_summary",
+    "check_states",
     "CLIP_DIR",
     "TRIAL_CLIP_COLUMNS",
     "TRIAL_PANEL_SIZE",
@@ -255,6 +257,35 @@ def clip_legend(shown: list[ShownAttempt]) -> list[str]:
     return lines
 
 
+def check_states(meta: dict, row: Any, path: Path | str) -> None:
+    """Refuse a states file whose attempt is not the table ``row`` it is to show: its
+    ``meta`` (written by :func:`vfilc.runs.experiment.run_trial`) must give the row's
+    reference, outcome and real frequency.  The file of a trial is named by the trial alone,
+    so another run of it (e.g. with another training of the model) overwrites it; a clip of
+    that run would contradict its caption, computed from the table."""
+    if not meta:
+        return  # a file without meta (written before run_trial kept it): nothing to check
+    want_fail = "" if bool(row.success) else str(row.failure)
+    got_fail = str(meta.get("failure") or "")
+    wrong = []
+    if got_fail != want_fail:
+        wrong.append(f"failure {got_fail or 'none'!r} where the table has {want_fail or 'none'!r}")
+    for key in ("f_ref", "f_res"):
+        want, got = getattr(row, key, None), meta.get(key)
+        if want is None or got is None or not math.isfinite(float(want)):
+            continue
+        if not math.isclose(float(got), float(want), rel_tol=1e-9, abs_tol=1e-12):
+            wrong.append(f"{key} {float(got):.6g} Hz where the table has {float(want):.6g} Hz")
+    if wrong:
+        raise ConfigError(
+            f"states file {path} is not the attempt of the results table (iteration "
+            f"{int(row.iteration)}, attempt {int(row.attempt)}): {'; '.join(wrong)}. Another "
+            "run of the same trial (e.g. the protocol with another training of the model, which "
+            "keeps its states under the same name) has written over it; a clip of it would "
+            "contradict the caption, which is computed from the table"
+        )
+
+
 def trial_clip(
     task: str,
     profile: str | Profile,
@@ -282,7 +313,9 @@ def trial_clip(
     for a in shown:
         s, r = a.spec, a.row
         env = make_task(spec.name, s.condition, mode="autonomous", seed=s.seed)
-        ro = load_rollout(states_path(s, int(r.iteration), int(r.attempt)), env.model)
+        path = states_path(s, int(r.iteration), int(r.attempt))
+        ro = load_rollout(path, env.model)
+        check_states(ro.meta, r, path)
         end = "" if bool(r.success) else f"stopped: {r.failure}"
         panels.append(Panel(env, ro, a.title, task_camera(env), _attempt_note(r, s.f_cmd),
                             end_note=end))  # fmt: skip
