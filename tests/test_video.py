@@ -458,6 +458,9 @@ def test_show_video_publishes_the_files_with_paths_relative_to_the_page(tmp_path
     assert (book / "chapters" / ref.sources[0]).resolve() == book / "_static/videos/clip.mp4"
     assert 'type="video/mp4"' in html and "controls" in html and 'preload="metadata"' in html
     assert "VFIL &amp; VFILC" in html
+    # no side padding on the figure: a clip wider than the page's column fills all of it
+    assert '<figure class="vfilc-video" style="padding-left: 0; padding-right: 0">' in html
+    assert 'style="max-width: 100%; height: auto"' in html
     assert (book / "_static/videos/clip.png").is_file()
 
 

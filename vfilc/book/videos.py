@@ -58,12 +58,16 @@ def video_html(
     name: str, poster: str, *, caption: str = "", width: int | None = None, base: str = ""
 ) -> str:
     """The ``<video>`` element of a published file ``name`` and its ``poster`` under
-    ``base`` (the path from the page to the videos folder)."""
+    ``base`` (the path from the page to the videos folder).
+
+    The figure has no side padding (the theme gives a figure 8 px each side), so a video
+    wider than the page's content column fills all of it: 676 px at a 1280 px window, where
+    the padding left 660."""
     src = html.escape(f"{base}/{name}" if base else name, quote=True)
     pos = html.escape(f"{base}/{poster}" if base else poster, quote=True)
     style = f' width="{int(width)}"' if width else ' style="max-width: 100%; height: auto"'
     parts = [
-        '<figure class="vfilc-video">',
+        '<figure class="vfilc-video" style="padding-left: 0; padding-right: 0">',
         f'<video controls preload="metadata" playsinline poster="{pos}"{style}>',
         f'<source src="{src}" type="video/mp4">',
         f'Your browser does not play this video: <a href="{src}">download it</a>.',
