@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -271,6 +272,96 @@ def test_render_video_refuses_bad_arguments_before_rendering(tmp_path, tiny):
     assert not list(tmp_path.iterdir())
 
 
+def test_grid_puts_each_panel_in_its_cell_row_by_row_and_leaves_the_spare_cell_white(
+    tmp_path, tiny
+):
+    w, h = SIZE
+    xs = [-0.2, 0.0, 0.2]  # the red box somewhere else in each panel
+    panels = [render.Panel(tiny, rollout([x] * 4), f"p{j}", top_camera()) for j, x in enumerate(xs)]
+    v = render.render_video(panels, tmp_path / "grid.mp4", size=SIZE, columns=2, show_time=False)
+    assert (v.width, v.height) == (2 * w + 4, 2 * h + 4)
+    meta, frames = decode(v.path)
+    assert tuple(meta["size"]) == (2 * w + 4, 2 * h + 4) and frames.shape[1:3] == (
+        2 * h + 4,
+        2 * w + 4,
+    )
+    poster = np.asarray(Image.open(v.poster).convert("RGB"))  # the canvas itself, lossless
+    alone = [render.render_frames(tiny, rollout([x]), top_camera(), SIZE)[0] for x in xs]
+    for (col, row), img in zip([(0, 0), (w + 4, 0), (0, h + 4)], alone, strict=True):
+        cell = poster[row : row + h, col : col + w]
+        np.testing.assert_allclose(centroid(cell, 0), centroid(img, 0), atol=1.0)
+        # the cell is the panel's own picture (its title band aside)
+        assert np.abs(cell[h // 4 :].astype(int) - img[h // 4 :]).mean() < 1.0
+    assert np.all(poster[h + 4 :, w + 4 :] == 255)  # the spare cell
+    assert np.all(poster[:, w : w + 4] == 255) and np.all(poster[h : h + 4] == 255)  # the gaps
+
+
+def test_the_default_layout_is_one_row_and_one_column_stacks(tmp_path, tiny):
+    one = [render.Panel(tiny, rollout([0.1] * 3), "one", top_camera(), note="n")]
+    a = render.render_video(one, tmp_path / "a.mp4", size=SIZE)
+    b = render.render_video(one, tmp_path / "b.mp4", size=SIZE, columns=1)
+    assert (a.width, a.height) == (b.width, b.height) == SIZE
+    assert np.array_equal(np.asarray(Image.open(a.poster)), np.asarray(Image.open(b.poster)))
+    two = one + [render.Panel(tiny, rollout([-0.1] * 3), "two", top_camera())]
+    row = render.render_video(two, tmp_path / "row.mp4", size=SIZE)
+    col = render.render_video(two, tmp_path / "col.mp4", size=SIZE, columns=1)
+    assert (row.width, row.height) == (2 * SIZE[0] + 4, SIZE[1])
+    assert (col.width, col.height) == (SIZE[0], 2 * SIZE[1] + 4)
+    pr, pc = (np.asarray(Image.open(v.poster).convert("RGB")) for v in (row, col))
+    w, h = SIZE
+    assert np.array_equal(pr[:, :w], pc[:h]) and np.array_equal(pr[:, w + 4 :], pc[h + 4 :])
+
+
+def test_grid_layout_rounds_odd_frames_up_to_even_sizes():
+    assert render.grid_layout(3, (160, 120), 2) == (
+        324,
+        244,
+        [(0, 0), (164, 0), (0, 124), (164, 124)],
+    )
+    assert render.grid_layout(1, (160, 120)) == (160, 120, [(0, 0)])
+    assert render.grid_layout(3, (18, 20), 3)[:2] == (62, 20)  # 3 * 18 + 2 * 4 = 62
+    assert render.grid_layout(3, (18, 18), 1)[:2] == (18, 62)
+
+
+def test_the_legend_is_written_in_the_spare_cell(tmp_path, tiny):
+    w, h = SIZE
+    panels = [render.Panel(tiny, rollout([x] * 2), "p", top_camera()) for x in (-0.1, 0.0, 0.1)]
+    v = render.render_video(panels, tmp_path / "l.mp4", size=SIZE, columns=2,
+                            legend=["# trial 0", "VFIL: stopped on grasp_lost"])  # fmt: skip
+    cell = np.asarray(Image.open(v.poster).convert("RGB"))[h + 4 :, w + 4 :].astype(int)
+    dark = cell.max(axis=-1) < 100
+    assert dark[: h // 4].sum() > 30  # the heading and the line, dark on white at the top
+    assert not dark[h // 2 :].any() and np.all(cell[h // 2 :] == 255)
+
+    def text_lines(lines: list[str]) -> int:
+        rows = np.nonzero((render.legend_cell(lines, SIZE).max(axis=-1) < 100).any(axis=1))[0]
+        return 1 + int((np.diff(rows) > 1).sum())  # bands of rows with ink
+
+    assert text_lines(["a few words"]) == 1
+    assert text_lines(["a few words " * 3]) == 2  # one paragraph, wrapped at a word
+    assert text_lines(["a few words", "more"]) == 2  # two paragraphs
+
+
+def test_grid_and_legend_refuse_bad_arguments_before_rendering(tmp_path, tiny):
+    panels = [render.Panel(tiny, rollout([0.0, 0.1]), "p", top_camera())] * 3
+    for bad in (0, 4, 1.5, True, "2", -1):
+        with pytest.raises(ConfigError, match=r"columns must be an integer from 1 to the number "
+                           r"of panels \(3\)"):  # fmt: skip
+            render.render_video(panels, tmp_path / "clip.mp4", size=SIZE, columns=bad)
+    with pytest.raises(ConfigError, match="a legend needs a spare cell: 3 panels in one row"):
+        render.render_video(panels, tmp_path / "clip.mp4", size=SIZE, legend=["x"])
+    with pytest.raises(ConfigError, match="a legend needs a spare cell: 3 panels in 3 columns"):
+        render.render_video(panels, tmp_path / "clip.mp4", size=SIZE, columns=3, legend=["x"])
+    with pytest.raises(ConfigError, match="legend must be a sequence of strings"):
+        render.render_video(panels, tmp_path / "clip.mp4", size=SIZE, columns=2, legend="x")
+    with pytest.raises(ConfigError, match=r"the legend does not fit in a 160 x 120 cell"):
+        render.render_video(panels, tmp_path / "clip.mp4", size=SIZE, columns=2,
+                            legend=["many words here"] * 20)  # fmt: skip
+    with pytest.raises(ConfigError, match="does not fit"):
+        render.legend_cell(["a" * 80], SIZE)  # one word wider than the cell
+    assert not list(tmp_path.iterdir())
+
+
 @pytest.mark.slow
 def test_a_wiping_scene_stepped_with_zero_control_becomes_a_clip(tmp_path):
     from vfilc.sim.tasks import make_task
@@ -367,6 +458,9 @@ def test_show_video_publishes_the_files_with_paths_relative_to_the_page(tmp_path
     assert (book / "chapters" / ref.sources[0]).resolve() == book / "_static/videos/clip.mp4"
     assert 'type="video/mp4"' in html and "controls" in html and 'preload="metadata"' in html
     assert "VFIL &amp; VFILC" in html
+    # no side padding on the figure: a clip wider than the page's column fills all of it
+    assert '<figure class="vfilc-video" style="padding-left: 0; padding-right: 0">' in html
+    assert 'style="max-width: 100%; height: auto"' in html
     assert (book / "_static/videos/clip.png").is_file()
 
 
@@ -466,3 +560,149 @@ def test_built_book_has_the_video_and_its_poster(tmp_path, monkeypatch, clip):
     assert info.video_codecs == ("avc1",) and info.duration_s > 0
     assert (page.parent / refs[0].poster).resolve().is_file()
     assert videos.built_video_problems(site) == (1, [])
+
+
+# --- the comparison clip: which attempts, and what the text says of them ----------------------
+
+
+def attempts_table(vfilc_rows, non_vfil_rows, *, f_cmd=1.4, condition="h10cm", n_iterations=4):
+    """A results table of the wiping trial the chapter's clip shows (ci: trial 0 at 1.4 Hz on
+    h10cm), from ``(iteration, attempt, f_res or a failure)`` per attempt, with a row of
+    another trial that must not be picked up."""
+    import pandas as pd
+
+    def row(method, gain_set, it, at, what, trial=0):
+        ok = not isinstance(what, str)
+        return dict(method=method, condition=condition, f_cmd=f_cmd, gain_set=gain_set,
+                    trial=trial, iteration=it, attempt=at, f_ref=f_cmd,
+                    f_res=float(what) if ok else float("nan"), success=ok,
+                    failure="" if ok else what, n_iterations=n_iterations)  # fmt: skip
+
+    rows = [row("vfilc", "basic", *r) for r in vfilc_rows]
+    rows += [row("non_vfil", "none", *r) for r in non_vfil_rows]
+    rows += [row("vfilc", "basic", 1, 0, 9.99, trial=1), row("vfilc", "high", 1, 0, 8.88)]
+    return pd.DataFrame(rows).sample(frac=1.0, random_state=0)  # in no particular order
+
+
+def test_the_caption_says_what_each_attempt_did_from_the_table():
+    from vfilc.media import clips
+
+    table = attempts_table(
+        [(1, 0, 1.25), (2, 0, "speed_limit"), (2, 1, 1.10), (3, 0, 1.12), (4, 0, "grasp_lost")],
+        [(1, 0, "grasp_lost"), (1, 1, 0.90)],
+    )
+    shown = clips.shown_attempts("wiping", "ci", table)
+    assert [a.title for a in shown] == ["VFIL (iteration 1)", "VFILC (iteration 3)", "non-VFIL"]
+    assert [a.key for a in shown] == [(1, 0), (3, 0), (1, 0)]
+    text = clips.clip_summary("wiping", "ci", table)
+    assert text.startswith("The wiping task, trial 0 at 1.4 Hz on h10cm, VFILC with the basic")
+    assert "VFIL (iteration 1): reached f_res 1.25 Hz, 89 % of the 1.4 Hz command." in text
+    assert (
+        "VFILC (iteration 3), its last successful attempt: reached f_res 1.12 Hz, 80 % of the "
+        "1.4 Hz command." in text
+    )
+    assert (
+        "non-VFIL: stopped on grasp_lost; its retry 1 (not shown) reached f_res 0.90 Hz, 64 % of "
+        "the 1.4 Hz command." in text
+    )
+    assert text.endswith(
+        "VFILC's iteration 3 is slower than VFIL's (1.12 against 1.25 Hz) and no closer to the "
+        "1.4 Hz command."
+    )
+    assert "9.99" not in text and "8.88" not in text  # another trial, another gain set
+    assert clips.clip_legend(shown) == [
+        "# trial 0 at 1.4 Hz, h10cm",
+        "VFIL (iteration 1): f_res 1.25 Hz, 89 % of the command",
+        "VFILC (iteration 3): f_res 1.12 Hz, 80 % of the command",
+        "non-VFIL: stopped on grasp_lost; retry 1: f_res 0.90 Hz, 64 % of the command",
+    ]
+
+
+def test_the_caption_of_a_trial_that_never_got_past_its_first_iteration():
+    from vfilc.media import clips
+
+    failed = [(1, a, "grasp_lost") for a in range(3)] + [(1, 3, "speed_limit")]
+    table = attempts_table(failed, [(1, 0, 0.9)])
+    vfil, vfilc, _ = clips.shown_attempts("wiping", "ci", table)
+    assert (vfil.title, vfilc.title) == ("VFIL (iteration 1)", "VFILC (iteration 1, retry 3)")
+    text = clips.clip_summary("wiping", "ci", table)
+    assert (
+        "VFIL (iteration 1): stopped on grasp_lost; its retries 1 to 3 stopped too (grasp_lost 2, "
+        "speed_limit 1)." in text
+    )
+    assert (
+        "VFILC (iteration 1, retry 3), the trial's last attempt, as none succeeded: stopped on "
+        "speed_limit; the trial ended there, out of retries, in iteration 1 of 4." in text
+    )
+    assert text.endswith("Of the three attempts shown only non-VFIL succeeded.")
+    faster = attempts_table([(1, 0, 1.0), (2, 0, 1.3)], [(1, 0, 1.35)])
+    assert clips.clip_summary("wiping", "ci", faster).endswith(
+        "VFILC's iteration 2 is faster than VFIL's (1.30 against 1.00 Hz) and closer to the "
+        "1.4 Hz command, and slower than non-VFIL's (1.35 Hz)."
+    )
+    once = attempts_table([(1, 0, "grasp_lost")], [(1, 0, "grasp_lost")], n_iterations=1)
+    assert clips.clip_summary("wiping", "ci", once).endswith(
+        "VFILC shows the same attempt as VFIL: the trial never got past it."
+    )
+
+
+def test_the_caption_refuses_a_table_without_the_trial():
+    from vfilc.media import clips
+
+    table = attempts_table([(1, 0, 1.2)], [(1, 0, 0.9)])
+    with pytest.raises(ConfigError, match="has no rows of trial wiping_non_vfil_h10cm_1.4Hz"):
+        clips.clip_summary("wiping", "ci", table[table.method == "vfilc"])
+    with pytest.raises(ConfigError, match=r"lacks the columns \['failure'\]"):
+        clips.clip_summary("wiping", "ci", table.drop(columns="failure"))
+    with pytest.raises(ConfigError, match="table must be a results table"):
+        clips.clip_summary("wiping", "ci", table.to_dict())
+
+
+def test_a_states_file_of_another_run_of_the_trial_is_refused():
+    from vfilc.media import clips
+
+    table = attempts_table([(1, 0, 1.2), (1, 1, "grasp_lost")], [(1, 0, 0.9)])
+    ok, bad = (table[(table.method == "vfilc") & (table.trial == 0) & (table.attempt == a)
+                     & (table.gain_set == "basic")].iloc[0] for a in (0, 1))  # fmt: skip
+    clips.check_states({"f_ref": 1.4, "f_res": 1.2, "failure": ""}, ok, "a.npz")
+    clips.check_states({"f_ref": 1.4, "f_res": None, "failure": "grasp_lost"}, bad, "b.npz")
+    clips.check_states({}, ok, "old.npz")  # written before the states kept their meta
+    with pytest.raises(ConfigError, match=r"a\.npz is not the attempt.*f_res 1\.3 Hz where the "
+                       r"table has 1\.2 Hz.*written over it"):  # fmt: skip
+        clips.check_states({"f_ref": 1.4, "f_res": 1.3, "failure": ""}, ok, "a.npz")
+    with pytest.raises(ConfigError, match="failure 'none' where the table has 'grasp_lost'"):
+        clips.check_states({"f_ref": 1.4, "f_res": 1.1, "failure": ""}, bad, "b.npz")
+    with pytest.raises(ConfigError, match=r"f_ref 1\.5 Hz where the table has 1\.4 Hz"):
+        clips.check_states({"f_ref": 1.5, "f_res": None, "failure": "grasp_lost"}, bad, "b.npz")
+
+
+@pytest.mark.slow
+def test_trial_clip_is_a_two_by_two_grid_with_the_legend_and_refuses_foreign_states(tmp_path):
+    from vfilc.media import clips
+    from vfilc.runs.experiment import states_path
+    from vfilc.sim.tasks import make_task
+
+    table = attempts_table([(1, 0, 1.25), (2, 0, 1.12)], [(1, 0, "grasp_lost"), (1, 1, 0.9)])
+    shown = clips.shown_attempts("wiping", "ci", table, results_dir=tmp_path)
+    for a in shown:
+        env = make_task("wiping", a.spec.condition, mode="autonomous", seed=a.spec.seed)
+        q = np.repeat(env.data.qpos[None], 5, axis=0)
+        f_res = None if not a.row.success else float(a.row.f_res)
+        meta = {"f_ref": 1.4, "f_res": f_res, "failure": "" if a.row.success else a.row.failure}
+        ro = rollouts.Rollout.from_model(env.model, np.arange(5) / 25, q, fps=25, meta=meta)
+        path = states_path(a.spec, int(a.row.iteration), int(a.row.attempt))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rollouts.save_rollout(path, ro)
+    v = clips.trial_clip("wiping", "ci", table, results_dir=tmp_path, out_dir=tmp_path / "v")
+    w, h = clips.TRIAL_PANEL_SIZE
+    assert (v.width, v.height) == (2 * w + 4, 2 * h + 4) and v.n_frames == 5
+    assert v.path.name == "wiping_1.4Hz_vfil_vfilc_nonvfil.mp4"
+    poster = np.asarray(Image.open(v.poster).convert("RGB")).astype(int)
+    legend = poster[h + 4 :, w + 4 :]
+    assert (legend.max(axis=-1) < 100).sum() > 500  # the legend's text, dark on white
+    assert np.all(legend[-h // 4 :] == 255)
+    assert np.abs(poster[:h, :w] - poster[h + 4 :, :w]).mean() < 20  # scenes in three cells
+    ro = rollouts.load_rollout(path)  # the non-VFIL attempt's, now from another run
+    rollouts.save_rollout(path, dataclasses.replace(ro, meta={**ro.meta, "failure": ""}))
+    with pytest.raises(ConfigError, match="written over it"):
+        clips.trial_clip("wiping", "ci", table, results_dir=tmp_path, out_dir=tmp_path / "v")
