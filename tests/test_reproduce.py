@@ -49,6 +49,7 @@ def _mini_book(tmp_path: Path, page: str) -> Path:
     book = tmp_path / "book"
     book.mkdir(parents=True)
     (book / "_static").mkdir()  # the config serves MathJax from there
+    shutil.copy(ROOT / "book" / "_static" / "favicon.svg", book / "_static")  # the config's icon
     shutil.copy(ROOT / "book" / "_config.yml", book)
     shutil.copy(ROOT / "book" / "references.bib", book)
     (book / "_toc.yml").write_text("format: jb-book\nroot: intro\nchapters:\n  - file: page\n")
@@ -372,6 +373,7 @@ def _book_with(tmp_path: Path, chapter: Path, config_edit=None) -> Path:
     book = tmp_path / "book"
     book.mkdir(parents=True)
     (book / "_static").mkdir()
+    shutil.copy(ROOT / "book" / "_static" / "favicon.svg", book / "_static")
     config = (ROOT / "book" / "_config.yml").read_text()
     (book / "_config.yml").write_text(config_edit(config) if config_edit else config)
     for f in ("references.bib", "glossary.md"):

@@ -510,6 +510,7 @@ def _video_book(tmp_path: Path, clip: render.Video) -> Path:
     book = tmp_path / "book"
     (book / "chapters").mkdir(parents=True)
     (book / "_static").mkdir()
+    shutil.copy(ROOT / "book" / "_static" / "favicon.svg", book / "_static")
     for name in ("_config.yml", "references.bib"):
         shutil.copy(ROOT / "book" / name, book)
     (book / "_toc.yml").write_text(
