@@ -392,11 +392,17 @@ def test_following_lines_say_where_no_trial_reached_the_stage():
     att.loc[(att.f_cmd == 1.2) & (att.method == "vfilc"), ["f_res", "success", "failure"]] = [
         np.nan, False, "not_measurable"
     ]  # fmt: skip
-    _, curve = extrapolation_curves({"wiping": att})
+    attempts, curve = extrapolation_curves({"wiping": att})
     last = following_lines(curve).splitlines()[2]
     assert last.endswith(
         "failed attempts at this stage: {term}`speed_limit` 1; at 1.2 Hz no trial reached this "
-        "stage (each stopped at an earlier iteration, whose failures are not counted here)."
+        "stage (each stopped at an earlier iteration)."
+    ), last
+    # with the attempts, the failures that stopped the trials there are named
+    last = following_lines(curve, attempts).splitlines()[2]
+    assert last.endswith(
+        "at 1.2 Hz no trial reached this stage; the failures that stopped them at earlier "
+        "iterations: 1.2 Hz: {term}`not_measurable` 2."
     ), last
 
 
@@ -519,6 +525,7 @@ def test_per_cycle_summary_sets_the_two_laws_side_by_side():
             {
                 "task": "wiping",
                 "kind": "attempt",
+                "condition": "h10cm",
                 "f_cmd": 1.4,
                 "trial": t,
                 "iteration": i,
@@ -541,7 +548,7 @@ def test_per_cycle_summary_sets_the_two_laws_side_by_side():
     assert r.loc[LAWS[1], "|f_cmd - f_res| iteration 2"] == pytest.approx(0.05)
     assert r["successes at iteration 2"].tolist() == [1, 1]
     assert per_cycle_lines(s) == (
-        "* **wiping**: in iteration 1 the per-cycle law's real frequency erred by 0.100 Hz "
+        "* **wiping, h10cm**: in iteration 1 the per-cycle law's real frequency erred by 0.100 Hz "
         "against 0.300 Hz for equation 1's (means over 1 and 2 successful attempts, of trials "
         "that need not be the same); in iteration 2 by 0.050 Hz against 0.200 Hz (over 1 and "
         "1). Success rates 67 % per cycle and 75 % per iteration; failures: per-cycle "
@@ -552,9 +559,9 @@ def test_per_cycle_summary_sets_the_two_laws_side_by_side():
     failed = att.assign(success=False, failure="speed_limit")
     s = per_cycle_summary(failed, {"wiping": proto}, {"wiping": 1.4}, 2, 2)
     assert per_cycle_lines(s) == (
-        "* **wiping**: in iteration 1 no per-cycle attempt succeeded, and equation 1's erred "
-        "by 0.300 Hz; in iteration 2 no per-cycle attempt succeeded, and equation 1's erred "
-        "by 0.200 Hz. Success rates 0 % per cycle and 75 % per iteration; "
+        "* **wiping, h10cm**: in iteration 1 no per-cycle attempt succeeded, and equation 1 "
+        "erred by 0.300 Hz; in iteration 2 no per-cycle attempt succeeded, and equation 1 "
+        "erred by 0.200 Hz. Success rates 0 % per cycle and 75 % per iteration; "
         "failures: per-cycle {term}`speed_limit` 3, per-iteration {term}`grasp_lost` 1."
     )
 

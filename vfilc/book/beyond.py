@@ -206,9 +206,11 @@ def _hz_list(freqs: list[float]) -> str:
     return f"{text} Hz"
 
 
-def following_lines(curve: pd.DataFrame) -> str:
+def following_lines(curve: pd.DataFrame, attempts: pd.DataFrame | None = None) -> str:
     """Markdown, one item per task and stage: the commands where the stage follows the
-    command within 5 % (:func:`vfilc.ilc.extrapolation.following_range`), and what failed."""
+    command within 5 % (:func:`vfilc.ilc.extrapolation.following_range`), and what failed;
+    where no trial reached the stage at a command, the failures that stopped the trials
+    there, from ``attempts`` (:func:`extrapolation_curves`')."""
     tasks = list(dict.fromkeys(curve["task"]))
     follow = pd.concat(
         [following_range(curve[curve.task == t]).assign(task=t) for t in tasks], ignore_index=True
@@ -238,12 +240,22 @@ def following_lines(curve: pd.DataFrame) -> str:
                 f"{len(d)} commands in all"
             )
         unreached = sorted(float(f) for f in d.loc[d["attempts"] == 0, "f_cmd"])
-        stopped = (
-            f"; at {_hz_list(unreached)} no trial reached this stage (each stopped at an "
-            "earlier iteration, whose failures are not counted here)"
-            if unreached
-            else ""
-        )
+        stopped = ""
+        if unreached and attempts is None:
+            stopped = (
+                f"; at {_hz_list(unreached)} no trial reached this stage (each stopped at an "
+                "earlier iteration)"
+            )
+        elif unreached:
+            at = attempts[(attempts.task == r.task) & (attempts.method == "vfilc")]
+            each = []
+            for f in unreached:
+                bad = at[np.isclose(at.f_cmd, f) & ~at.success.astype(bool)]
+                each.append(f"{f:g} Hz: {fmt_failures(bad.failure, terms=True)}")
+            stopped = (
+                f"; at {_hz_list(unreached)} no trial reached this stage; the failures that "
+                f"stopped them at earlier iterations: {'; '.join(each)}"
+            )
         lines.append(
             f"* **{r.task}, {r.stage}** follows the command within 5 % {span}; "
             f"failed attempts at this stage: {fails}{stopped}."
@@ -347,34 +359,38 @@ def per_cycle_summary(
     n_trials: int,
     n_iterations: int,
 ) -> pd.DataFrame:
-    """Per task and law: attempts, success rate, the mean ``|f_cmd - f_res|`` of the successful
-    attempts at iteration 1 and at iteration ``n_iterations``, and the failures; the
-    per-iteration law is the protocol's trials of :func:`protocol_cycles` up to
-    ``n_iterations``, the per-cycle one :func:`vfilc.runs.beyond.run_per_cycle`'s attempts."""
+    """Per task, condition and law: attempts, success rate, the mean ``|f_cmd - f_res|`` of
+    the successful attempts at iteration 1 and at iteration ``n_iterations``, and the
+    failures; the per-iteration law is the protocol's trials of :func:`protocol_cycles` up
+    to ``n_iterations``, the per-cycle one :func:`vfilc.runs.beyond.run_per_cycle`'s
+    attempts.  Condition by condition, so that the two laws' means are over the same
+    surface or volume (pooled, one law's could rest on one condition only)."""
     rows = []
     att = per_cycle[per_cycle.kind == "attempt"]
     for task, f_cmd in commands.items():
         a = att[att.task == task]
         p = _counterparts(protocol[task], f_cmd, n_trials)
         p = p[p.iteration <= n_iterations]
-        for label, d in ((LAWS[0], p), (LAWS[1], a)):
-            ok = d[d.success.astype(bool)]
-            e = (ok.f_cmd - ok.f_res).abs().groupby(ok.iteration).mean()
-            rows.append(
-                {
-                    "task": task,
-                    "law": label,
-                    "attempts": len(d),
-                    "success rate (%)": round(100 * d.success.astype(bool).mean(), 1),
-                    "|f_cmd - f_res| iteration 1": e.get(1, np.nan),
-                    "successes at iteration 1": int((ok.iteration == 1).sum()),
-                    f"|f_cmd - f_res| iteration {n_iterations}": e.get(n_iterations, np.nan),
-                    f"successes at iteration {n_iterations}": int(
-                        (ok.iteration == n_iterations).sum()
-                    ),
-                    "failures": fmt_failures(d.failure[~d.success.astype(bool)]),
-                }
-            )
+        for cond in sorted(set(a.condition) | set(p.condition)):
+            for label, d in ((LAWS[0], p[p.condition == cond]), (LAWS[1], a[a.condition == cond])):
+                ok = d[d.success.astype(bool)]
+                e = (ok.f_cmd - ok.f_res).abs().groupby(ok.iteration).mean()
+                rows.append(
+                    {
+                        "task": task,
+                        "condition": cond,
+                        "law": label,
+                        "attempts": len(d),
+                        "success rate (%)": round(100 * d.success.astype(bool).mean(), 1),
+                        "|f_cmd - f_res| iteration 1": e.get(1, np.nan),
+                        "successes at iteration 1": int((ok.iteration == 1).sum()),
+                        f"|f_cmd - f_res| iteration {n_iterations}": e.get(n_iterations, np.nan),
+                        f"successes at iteration {n_iterations}": int(
+                            (ok.iteration == n_iterations).sum()
+                        ),
+                        "failures": fmt_failures(d.failure[~d.success.astype(bool)]),
+                    }
+                )
     return pd.DataFrame(rows)
 
 
@@ -406,22 +422,23 @@ def _law_errors(r: pd.DataFrame, col: str, n_col: str, which: str, *, short: boo
     said = [  # a law without a success there has no error to give
         f"{owner} erred by {v:.3f} Hz" if math.isfinite(v) else f"no {law} attempt succeeded"
         for owner, law, v in (
-            ("the per-cycle law's", "per-cycle", cycle),
-            ("equation 1's", "per-iteration", plain),
+            ("the per-cycle law", "per-cycle", cycle),
+            ("equation 1", "per-iteration", plain),
         )
     ]
     return f"in {which} {said[0]}, and {said[1]}"
 
 
 def per_cycle_lines(summary: pd.DataFrame) -> str:
-    """Markdown, one item per task of :func:`per_cycle_summary`: each law's error in the
-    first and in the last iteration, the success rates and the failures by kind."""
+    """Markdown, one item per task and condition of :func:`per_cycle_summary`: each law's
+    error in the first and in the last iteration, the success rates and the failures by
+    kind."""
     lines = []
     cols = summary.columns[summary.columns.str.startswith("|f_cmd - f_res| iteration ")]
     last_col = max(cols, key=lambda c: int(c.rsplit(" ", 1)[1]))
     n_last = int(last_col.rsplit(" ", 1)[1])
-    for task in dict.fromkeys(summary["task"]):
-        r = summary[summary.task == task].set_index("law")
+    for (task, cond), r in summary.groupby(["task", "condition"], sort=False):
+        r = r.set_index("law")
         c1 = "|f_cmd - f_res| iteration 1"
         said = [_law_errors(r, c1, "successes at iteration 1", "iteration 1")]
         first_full = bool(np.isfinite(r[c1].astype(float)).all())  # then the next one is short
@@ -439,10 +456,13 @@ def per_cycle_lines(summary: pd.DataFrame) -> str:
             f"failures: per-cycle {_linked_failures(str(r.loc[LAWS[1], 'failures']))}, "
             f"per-iteration {_linked_failures(str(r.loc[LAWS[0], 'failures']))}"
         )
+        rates = [
+            f"{float(v):.0f} %" if math.isfinite(float(v)) else "n/a (no attempt)"
+            for v in (r.loc[LAWS[1], "success rate (%)"], r.loc[LAWS[0], "success rate (%)"])
+        ]
         lines.append(
-            f"* **{task}**: {'; '.join(said)}. Success rates "
-            f"{r.loc[LAWS[1], 'success rate (%)']:.0f} % per cycle and "
-            f"{r.loc[LAWS[0], 'success rate (%)']:.0f} % per iteration; {fails}."
+            f"* **{task}, {cond}**: {'; '.join(said)}. Success rates {rates[0]} per cycle and "
+            f"{rates[1]} per iteration; {fails}."
         )
     return "\n".join(lines)
 

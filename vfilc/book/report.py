@@ -598,9 +598,13 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
         per = table.groupby(["method", "condition", "f_cmd", "trial"]).spillage_g.sum()
         mean = per.groupby(level=[0, 1, 2]).mean()
         each = "; ".join(f"{m} {c} {f:g} Hz {v:.2f} g" for (m, c, f), v in mean.items())
+        n_it = int(table.loc[table.method == "vfilc", "iteration"].max())
         why.append(
             f"Spilled per trial on average: {each}. The scene is reset between iterations, so "
-            "a trial's spill is the sum of its attempts' own."
+            "a trial's spill is the sum of its attempts' own, over this run's "
+            f"{n_it} iteration{'' if n_it == 1 else 's'}; the paper's trials ran 10 and "
+            "recovered the powder only at a trial's end or once 20 g had left the mortar "
+            "(a departure of ours: {doc}`../deviations`, *Spilled grains are put back*)."
         )
     nv_ok = table[(table.method == "non_vfil") & table.success.astype(bool)]
     if len(nv_ok):
