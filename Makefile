@@ -55,9 +55,10 @@ book: $(STAMP)
 	$(BIN)/python -m vfilc.book.reproduce book
 
 # every page of the built book opened in Debian's headless Chromium (make system-deps): no
-# console error or warning, no script fetched twice, math typeset, every video playing
+# console error or warning, no script loaded twice, math typeset, every video playing and
+# drawn at 85 % of its width or more on a 1280-px window (its labels legible)
 check-book: $(STAMP)
-	$(BIN)/python -m vfilc.book.browser book/_build/html
+	$(BIN)/python -m vfilc.book.browser book/_build/html --min-scale 0.85
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
