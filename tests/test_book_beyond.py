@@ -22,6 +22,7 @@ import pytest  # noqa: E402
 from vfilc.book.beyond import (  # noqa: E402
     LAWS,
     curve_caption,
+    curve_note,
     cycle_error_curves,
     cycle_errors,
     d_filter_summary,
@@ -35,6 +36,8 @@ from vfilc.book.beyond import (  # noqa: E402
     protocol_cycles,
     speed_limit_at,
     stability_agreement,
+    stability_map_caption,
+    stability_map_note,
     stacked,
     trial_counts,
 )
@@ -304,6 +307,43 @@ def test_the_curve_caption_says_what_is_drawn_and_counts_it():
     att = _hand_attempts().replace({"failure": {"speed_limit": "not_measurable"}})
     cap = curve_caption(*extrapolation_curves({"wiping": att})[::-1], 2)
     assert "red" not in cap and "no attempt hit the speed limit" in cap
+
+
+def test_the_curve_figure_writes_the_counts_its_caption_states():
+    from vfilc.book.checks import caption_number_problems
+    from vfilc.book.plots import note, plot_extrapolation_curve, plot_success_rate
+
+    attempts, curve = extrapolation_curves({"wiping": _hand_attempts()})
+    assert curve_note(curve) == (
+        "5 points; 3 on fewer trials than their setting's 2 (n beside them); 3 on a single "
+        "trial (hollow); none at 1 of the 6 stages and commands (1 all failed, 0 not reached)"
+    )
+    fig, (top, bottom) = plt.subplots(2, 1)
+    limit = speed_limit_at(attempts)
+    plot_extrapolation_curve(top, curve, band=(0.6, 0.9), speed_limit=limit)
+    plot_success_rate(bottom, curve)
+    caption = curve_caption(curve, attempts, 2)
+    assert "6 is not shown by the figure" in caption_number_problems(fig, caption)
+    note(fig, curve_note(curve))
+    assert caption_number_problems(fig, caption) == []
+    plt.close(fig)
+
+
+def test_the_stability_map_note_counts_each_tasks_points_as_its_caption():
+    points = pd.DataFrame(
+        {"task": ["wiping", "wiping", "wiping", "mixing"], "slope": [0.5, np.nan, 1.9, 0.3]}
+    )
+    curve = pd.DataFrame({"task": ["wiping"] * 4 + ["mixing"] * 3, "f_cmd": [1, 2, 3, 4, 1, 2, 3]})
+    cap = stability_map_caption(points, (0.02, 1.6), curve)
+    assert "wiping above the dashed line (2 of its 4 commands)" in cap
+    assert "mixing on the dashed line (1 of its 3 commands)" in cap
+    assert "1 of them lies outside the slope axis (0.02 to 1.6)" in cap
+    note = stability_map_note(points, (0.02, 1.6), curve)
+    assert note == "commands with a slope: wiping 2 of 4, mixing 1 of 3; 1 off the slope axis"
+    inside = points[points.slope < 1.6]
+    assert stability_map_note(inside, (0.02, 1.6), curve) == (
+        "commands with a slope: wiping 1 of 4, mixing 1 of 3"
+    )
 
 
 def test_the_speed_limit_line_counts_every_attempt_not_only_the_drawn_iterations():

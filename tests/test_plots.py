@@ -104,3 +104,21 @@ def test_single_trial_points_are_hollow_and_the_caption_counts_them():
     assert len(hollow) == 1 and list(hollow[0].get_xdata()) == [2]
     assert [a.get_text() for a in ax.texts] == ["1"]
     plt.close(fig)
+
+
+def test_the_counts_note_writes_the_captions_counts_under_the_panels():
+    from vfilc.book.plots import counts_note, note
+
+    pc = pd.DataFrame({"n": [2, 1, 2, 0], "ran": [2, 2, 2, 2]})
+    assert counts_note(pc) == (
+        "4 points; 2 on fewer trials than their setting's 2 (n beside them); 1 on a single "
+        "trial (hollow)"
+    )
+    assert counts_note(pd.DataFrame({"n": [3, 2], "ran": [3, 2]})) == (
+        "2 points, each on all 2 to 3 trials of its setting"
+    )
+    assert counts_note(pd.DataFrame(columns=["n", "ran"])) == "no point drawn"
+    fig, ax = plt.subplots()
+    note(fig, "12 points")
+    assert fig.get_supxlabel() == "12 points"
+    plt.close(fig)

@@ -17,8 +17,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vfilc.book.checks import PAPER_FIGURES
+from vfilc.book.checks import PAPER_FIGURES, caption_number_problems
 from vfilc.book.paper import compare, fmt_with_interval, paper_results
+from vfilc.book.plots import point_counts
 from vfilc.book.task_chapter import (
     GRID_FIGURES,
     TaskChapter,
@@ -168,6 +169,9 @@ def test_frequency_and_error_figures_have_a_panel_per_command_and_condition(task
     assert f"({ch.non_vfil.trial.nunique()} trials per setting)" in caption
     fig, caption = ch.error_figure()
     assert all(ax.get_ylim()[0] == 0.0 for ax in fig.get_axes())  # an error axis from 0
+    # the counts the caption states are written under the panels
+    assert fig.get_supxlabel().startswith(f"VFILC: {len(point_counts(ch.vfilc, 'gain_set'))} ")
+    assert caption_number_problems(fig, caption) == []
     plt.close(fig)
     assert caption.startswith("Absolute frequency error per iteration")
     assert caption.endswith(f"Cf. the paper's Fig. {GRID_FIGURES[task]['e']}.")
@@ -258,6 +262,7 @@ def test_spillage_is_summed_per_trial_and_drawn_per_setting():
     ticks = [tk.get_text() for tk in ax.get_xticklabels()]
     assert ticks[0] == "non-VFIL\nsalt\n0.5 Hz" and ticks[-1] == "VFILC\nsalt_sugar\n1 Hz"
     assert len(ticks) == 8 and ax.get_ylim()[0] == 0.0
+    assert ax.get_title() == "16 trials" and caption_number_problems(fig, caption) == []
     plt.close(fig)
     assert "16 trials" in caption and "Cf. the paper's Fig. 14" in caption
 

@@ -50,6 +50,7 @@ __all__ = [
     "speed_limit_at",
     "curve_counts",
     "curve_caption",
+    "curve_note",
     "following_lines",
     "PER_CYCLE_TASKS",
     "LAWS",
@@ -64,6 +65,7 @@ __all__ = [
     "operating_points",
     "stability_agreement",
     "stability_map_caption",
+    "stability_map_note",
 ]
 
 
@@ -143,6 +145,28 @@ def curve_counts(curve: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame({"n": drawn["successes"].astype(int), "ran": drawn["n_trials"].astype(int)})
 
 
+def _undrawn(curve: pd.DataFrame) -> tuple[int, int]:
+    """The stages and commands the curve figure draws no point at: where every attempt
+    failed, and where no trial reached."""
+    failed = int(((curve["successes"] == 0) & (curve["attempts"] > 0)).sum())
+    return failed, int((curve["attempts"] == 0).sum())
+
+
+def curve_note(curve: pd.DataFrame) -> str:
+    """What the curve figure writes under its panels (:func:`vfilc.book.plots.note`): the
+    counts :func:`curve_caption` states of its points."""
+    from vfilc.book.plots import counts_note
+
+    failed, unreached = _undrawn(curve)
+    text = counts_note(curve_counts(curve))
+    if failed + unreached:
+        text += (
+            f"; none at {failed + unreached} of the {len(curve)} stages and commands "
+            f"({failed} all failed, {unreached} not reached)"
+        )
+    return text
+
+
 def curve_caption(curve: pd.DataFrame, attempts: pd.DataFrame, iterations: int) -> str:
     """The extrapolation figure's caption, from what it draws (:func:`extrapolation_curves`'
     attempts and curve) and VFILC's last iteration ``iterations``: what the bars are, how many
@@ -150,8 +174,7 @@ def curve_caption(curve: pd.DataFrame, attempts: pd.DataFrame, iterations: int) 
     (:func:`speed_limit_at`)."""
     tasks = list(dict.fromkeys(curve["task"]))
     n_cmd = ", ".join(f"{t} {curve[curve.task == t].f_cmd.nunique()} commands" for t in tasks)
-    failed = int(((curve["successes"] == 0) & (curve["attempts"] > 0)).sum())
-    unreached = int((curve["attempts"] == 0).sum())
+    failed, unreached = _undrawn(curve)
     why = []
     if failed:
         why.append(f"{failed} where every attempt failed, a success rate of 0 below")
@@ -509,6 +532,33 @@ def operating_points(
     return pd.DataFrame(rows)
 
 
+def _map_counts(
+    points: pd.DataFrame, s_range: tuple[float, float], curve: pd.DataFrame
+) -> list[tuple[str, int, int, int]]:
+    """Per task of the stability map: its points with a slope, its commands on the curve,
+    and its points outside the slope axis ``s_range``."""
+    lo, hi = s_range
+    rows = []
+    for task in dict.fromkeys(points["task"]):
+        d = points[points.task == task]
+        fin = d[np.isfinite(d.slope.astype(float))]
+        outside = int(((fin.slope < lo) | (fin.slope > hi)).sum())
+        n_cmd = int(curve.loc[curve.task == task, "f_cmd"].nunique())
+        rows.append((task, len(fin), n_cmd, outside))
+    return rows
+
+
+def stability_map_note(
+    points: pd.DataFrame, s_range: tuple[float, float], curve: pd.DataFrame
+) -> str:
+    """What the stability map writes under its panels (:func:`vfilc.book.plots.note`): the
+    counts :func:`stability_map_caption` states, per task."""
+    rows = _map_counts(points, s_range, curve)
+    text = "commands with a slope: " + ", ".join(f"{t} {d} of {n}" for t, d, n, _ in rows)
+    off = sum(o for *_, o in rows)
+    return text + (f"; {off} off the slope axis" if off else "")
+
+
 def stability_map_caption(
     points: pd.DataFrame, s_range: tuple[float, float], curve: pd.DataFrame
 ) -> str:
@@ -520,16 +570,12 @@ def stability_map_caption(
 
     lo, hi = s_range
     parts, off = [], 0
-    for task in dict.fromkeys(points["task"]):
-        d = points[points.task == task]
-        fin = d[np.isfinite(d.slope.astype(float))]
+    for task, drawn, n_cmd, outside in _map_counts(points, s_range, curve):
         y = POINT_STYLE[task][2]
         where = "on" if y == 1.0 else "above" if y > 1.0 else "below"
-        outside = int(((fin.slope < lo) | (fin.slope > hi)).sum())
         off += outside
-        n_cmd = int(curve.loc[curve.task == task, "f_cmd"].nunique())
         cmds = "command" if n_cmd == 1 else "commands"
-        parts.append(f"{task} {where} the dashed line ({len(fin)} of its {n_cmd} {cmds})")
+        parts.append(f"{task} {where} the dashed line ({drawn} of its {n_cmd} {cmds})")
     drawn = "; ".join(parts)
     tail = (
         f"; {off} of them {'lies' if off == 1 else 'lie'} outside the slope axis "

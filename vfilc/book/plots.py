@@ -21,6 +21,8 @@ __all__ = [
     "point_counts",
     "counts_caption",
     "describe_counts",
+    "counts_note",
+    "note",
     "plot_frequency_per_iteration",
     "plot_abs_error_per_iteration",
     "figure_grid",
@@ -128,6 +130,32 @@ def describe_counts(pc: pd.DataFrame, *, at: str = "its iteration") -> str:
             else ", a single trial each, drawn hollow and without a bar"
         )
     return text
+
+
+def counts_note(pc: pd.DataFrame) -> str:
+    """The figure's own account of its points from their counts ``pc`` (as
+    :func:`describe_counts`'s): how many it draws, how many rest on fewer trials than their
+    setting ran and how many on one; the caption's counts, written on the figure
+    (:func:`note`) so that the caption states nothing the figure does not show."""
+    if pc.empty:
+        return "no point drawn"
+    lo, hi = int(pc.ran.min()), int(pc.ran.max())
+    ran = f"{lo}" if lo == hi else f"{lo} to {hi}"
+    fewer, one = int((pc.n < pc.ran).sum()), int((pc.n == 1).sum())
+    text = f"{len(pc)} points"
+    if fewer:
+        text += f"; {fewer} on fewer trials than their setting's {ran} (n beside them)"
+    else:
+        text += f", each on all {ran} trials of its setting"
+    if one:
+        text += f"; {one} on a single trial (hollow)"
+    return text
+
+
+def note(fig: plt.Figure, text: str) -> None:
+    """Write ``text`` small under the figure's panels (its ``supxlabel``): counts and
+    settings its caption states and no panel shows."""
+    fig.supxlabel(text, fontsize=8, color="0.3")
 
 
 def _spread_points(

@@ -95,11 +95,14 @@ class TaskChapter:
 
     def _grid(self, kind: str) -> Any:
         from vfilc.book.plots import (
+            counts_note,
             figure_grid,
             legend,
+            note,
             plot_abs_error_per_iteration,
             plot_baseline,
             plot_frequency_per_iteration,
+            point_counts,
         )
 
         spec, vf, nv = self.spec, self.vfilc, self.non_vfil
@@ -118,6 +121,7 @@ class TaskChapter:
                     ax.axhline(f_cmd, color="red", ls="--", lw=1.2, zorder=0)
                 plot_baseline(ax, b, "f_res" if kind == "f" else "abs_error")
                 legend(ax, fontsize=8, ncol=2)
+        note(fig, f"VFILC: {counts_note(point_counts(vf, 'gain_set'))}")
         return fig
 
     def _grid_caption(self, kind: str) -> str:
@@ -399,6 +403,7 @@ def spillage_figure(sp: pd.DataFrame) -> tuple[Any, str]:
     ax.set_xticks(range(len(ticks)), ticks, fontsize=8)
     ax.set_ylabel(_SPILLED)
     ax.set_ylim(bottom=min(0.0, float(sp[_SPILLED].min())))
+    ax.set_title(f"{len(sp)} trials", fontsize=9)
     caption = (
         "Powder spilled out of the mortar per trial (the sum over its attempts; one dot per "
         f"trial, {len(sp)} trials, the bar their mean) for each method, condition and command "
