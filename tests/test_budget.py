@@ -15,6 +15,7 @@ from vfilc.book.budget import (
     budget_lines,
     budget_points,
     budget_rises,
+    loss_title,
     trainings_caption,
     trainings_lines,
 )
@@ -233,6 +234,14 @@ def test_budget_rises_reads_each_curve_up_to_its_first_failure() -> None:
     cap = budget_caption(points, {"wiping": 6})
     assert "after 2 and 4 epochs" in cap and "(5 commands per curve)" in cap
     assert "operators no model saw (wiping 6)" in cap
+    # only a task whose losses are measured on part of each demonstration says which part
+    assert "first resampling offset: filled" in cap and loss_title("wiping") == "wiping"
+    cut = TASKS["shaking"].extra["max_demo_s"]
+    cap = budget_caption(points, {"wiping": 6, "shaking": 3})
+    assert f"first resampling offset (shaking's first {cut:g} s): filled" in cap
+    assert loss_title("shaking") == f"shaking (first {cut:g} s of each demo)"
+    with pytest.raises(ConfigError):
+        loss_title("cooking")
 
     # a curve that fails everywhere says so, not "fails first at"
     dead = _table([(1, "h10cm", f, math.nan, "grasp_lost") for f in (0.3, 0.6, 1.0)])

@@ -29,6 +29,7 @@ __all__ = [
     "budget_points",
     "budget_rises",
     "budget_caption",
+    "loss_title",
     "budget_lines",
     "trainings_caption",
     "trainings_lines",
@@ -115,20 +116,36 @@ def _per_task(counts: Mapping[str, int], what: str) -> str:
     return ", ".join(f"{t} {n}" for t, n in counts.items()) + f" {what}"
 
 
+def _loss_cut(task: str) -> float | None:
+    """The seconds of each demonstration of ``task`` its sequences keep (shaking's
+    ``max_demo_s``), None where they keep all of it."""
+    cut = check_task(task).extra.get("max_demo_s")
+    return None if cut is None else float(cut)
+
+
+def loss_title(task: str) -> str:
+    """The title of ``task``'s loss panel in the budget figure: the task, and the part of
+    each demonstration its losses are measured on where that is not all of it."""
+    cut = _loss_cut(task)
+    return task if cut is None else f"{task} (first {cut:g} s of each demo)"
+
+
 def budget_caption(points: pd.DataFrame, held_out: Mapping[str, int]) -> str:
     """The study figure's caption, from what it draws: the budgets, the commands per
     curve and the held-out demonstrations behind each task's held-out loss
     (``held_out``: task -> count)."""
     n_cmd = {t: int(d.f_cmd.nunique()) for t, d in points.groupby("task", sort=False)}
     held = ", ".join(f"{t} {n}" for t, n in held_out.items())
+    cuts = ", ".join(f"{t}'s first {c:g} s" for t in held_out if (c := _loss_cut(t)) is not None)
     return (
         f"The training budget: the models after {_epochs_list(points['epochs'])} epochs of "
         "each task's training (the last is the model every later chapter runs). Top row: "
         "the loss of every epoch while "
         "training (thin lines, with the training's input and label noise) and, at each "
         "budget (markers joined by lines), the next-step loss without noise on each "
-        "demonstration at its first resampling offset (shaking's first 100 s): filled, on "
-        f"held-out demonstrations of operators no model saw ({held}); hollow, on the "
+        "demonstration at its first resampling offset"
+        f"{f' ({cuts})' if cuts else ''}: filled, on held-out demonstrations of operators "
+        f"no model saw ({held}); hollow, on the "
         "training demonstrations; blue the VFIL model, grey the chosen non-VFIL baseline. "
         "Other rows: plain VFIL (one autonomous iteration, label = command, no ILC) of each "
         "budget's VFIL model, real frequency against the command on each condition "
