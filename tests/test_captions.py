@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from vfilc.book.checks import caption_number_problems, caption_numbers  # noqa: E402
+from vfilc.book.checks import caption_number_problems, caption_numbers, figure  # noqa: E402
 from vfilc.core.config import ConfigError  # noqa: E402
 
 
@@ -110,3 +110,15 @@ def test_images_contours_and_meshes(fig):
     finally:
         plt.close(g)
     assert _missing(f, "0.25 and 3.5, 3.6") == ["3.6"]
+
+
+def test_figure_refuses_a_caption_with_a_number_its_figure_does_not_show(fig):
+    f, ax = fig
+    ax.plot([0, 1], [0.4, 0.6])
+    with pytest.raises(ConfigError, match=r"'a-fig'.*2\.5 is not shown.*7 is not shown"):
+        figure(f, "a-fig", "At 0.6 Hz, 2.5 and 7 trials. Cf. the paper's Fig. 10.")
+    # a paper reference needs no drawn counterpart, and the check runs after the caption's own
+    with pytest.raises(ConfigError, match="must name the paper's figure"):
+        figure(f, "a-fig", "At 9 Hz.")
+    figure(f, "a-fig", "At 0.6 Hz. Cf. the paper's Figs. 10 and 11.")  # glued and closed
+    assert not plt.fignum_exists(f.number)

@@ -18,8 +18,9 @@ says that the paper has none; :func:`figure` refuses one that does not.
 :func:`figure_problems` checks an executed chapter: every glued figure is placed by a
 ``glue:figure`` directive with a ``:name:`` and its caption, and every directive's figure was
 glued.  :func:`caption_number_problems` holds a caption to its figure: every number the
-caption states must be shown by the figure.  :func:`stderr_outputs` lists what a chapter
-wrote to stderr (the book does not show it: ``nb_output_stderr: remove``).
+caption states must be shown by the figure (:func:`figure` refuses a caption with one that
+is not).  :func:`stderr_outputs` lists what a chapter wrote to stderr (the book does not show
+it: ``nb_output_stderr: remove``).
 """
 
 from __future__ import annotations
@@ -293,8 +294,16 @@ def figure(fig: Any, name: str, caption: str) -> None:
 
     Both are also displayed, for a reader of the notebook itself; the book hides the cell's
     output (tag ``remove-output``) and shows them where the ``glue:figure`` directive is.
+    Every number the caption states must be shown by the figure
+    (:func:`caption_number_problems`): a caption cannot drift from what it describes.
     """
     caption = _check_caption(name, caption)
+    missing = caption_number_problems(fig, caption)
+    if missing:
+        raise ConfigError(
+            f"the caption of figure {name!r} states numbers its figure does not show: "
+            + "; ".join(missing)
+        )
     import matplotlib.pyplot as plt
     from IPython.display import Markdown
     from myst_nb import glue
