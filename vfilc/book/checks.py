@@ -315,7 +315,8 @@ def figure(fig: Any, name: str, caption: str) -> None:
 
 def figure_unavailable(name: str, reason: str, caption: str) -> None:
     """Stand in for a figure that could not be drawn (no offscreen rendering): the book keeps
-    its numbered place and says why it is empty."""
+    its numbered place and says why it is empty.  With no figure, the caption's numbers are
+    not checked (:func:`caption_number_problems`)."""
     caption = _check_caption(name, caption)
     from IPython.display import Markdown
     from myst_nb import glue
