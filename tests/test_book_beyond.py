@@ -30,17 +30,19 @@ from vfilc.book.beyond import (  # noqa: E402
     d_filter_trials,
     extrapolation_curves,
     following_lines,
-    operating_points,
     per_cycle_commands,
     per_cycle_lines,
     per_cycle_summary,
     protocol_cycles,
     speed_limit_at,
+    stacked,
+    trial_counts,
+)
+from vfilc.book.stability_map import (  # noqa: E402
+    operating_points,
     stability_agreement,
     stability_map_caption,
     stability_map_note,
-    stacked,
-    trial_counts,
 )
 from vfilc.core.config import GAIN_SETS, ConfigError, Gains  # noqa: E402
 from vfilc.ilc.extrapolation import extrapolation_grid, extrapolation_summary  # noqa: E402
@@ -345,13 +347,14 @@ def test_the_curve_figure_writes_the_counts_its_caption_states():
 
 def test_the_stability_map_note_counts_each_tasks_points_as_its_caption():
     points = pd.DataFrame(
-        {"task": ["wiping", "wiping", "wiping", "mixing"], "slope": [0.5, np.nan, 1.9, 0.3]}
-    )
+        {"task": ["wiping", "wiping", "wiping", "mixing"], "slope": [0.5, np.nan, 1.9, 0.3],
+         "f_cmd": [1.0, 2.0, 3.0, 1.0]}
+    )  # fmt: skip
     curve = pd.DataFrame({"task": ["wiping"] * 4 + ["mixing"] * 3, "f_cmd": [1, 2, 3, 4, 1, 2, 3]})
-    cap = stability_map_caption(points, (0.02, 1.6), curve)
-    assert "wiping above the dashed line (2 of its 4 commands)" in cap
-    assert "mixing on the dashed line (1 of its 3 commands)" in cap
-    assert "1 of them lies outside the slope axis (0.02 to 1.6)" in cap
+    cap = stability_map_caption(points, (0.02, 1.6), curve, "basic")
+    assert "(wiping 2 of its 4 commands; mixing 1 of its 3 commands)" in cap
+    assert "Outside the slope axis (0.02 to 1.6), drawn as an arrow head at its edge: " \
+        "wiping 3 Hz at s = 1.90." in cap  # fmt: skip
     note = stability_map_note(points, (0.02, 1.6), curve)
     assert note == "commands with a slope: wiping 2 of 4, mixing 1 of 3; 1 off the slope axis"
     inside = points[points.slope < 1.6]
@@ -675,7 +678,7 @@ def test_the_stability_maps_caption_counts_what_it_draws():
     """Two wiping commands, one without a slope and one off the axis; one shaking command:
     the caption says how many of each task's commands are drawn, and which lie off the axis
     and where."""
-    from vfilc.book.beyond import stability_map_caption
+    from vfilc.book.stability_map import stability_map_caption
 
     pts = pd.DataFrame({"task": ["wiping", "wiping", "wiping", "shaking"],
                         "f_cmd": [0.6, 1.0, 1.4, 2.0],
@@ -739,7 +742,7 @@ def _slope_case(protocol_res):
 
 
 def test_the_two_slopes_side_by_side_by_hand():
-    from vfilc.book.beyond import slope_comparison, slope_lines
+    from vfilc.book.stability_map import slope_comparison, slope_lines
 
     curve, protocol = _slope_case([0.70, 0.76, 0.80, 0.86])
     (r,) = slope_comparison(curve, protocol).itertuples()
@@ -771,7 +774,7 @@ def test_the_two_slopes_side_by_side_by_hand():
 
 
 def test_a_command_whose_first_iteration_failed_says_why_it_has_no_curve_slope():
-    from vfilc.book.beyond import slope_comparison, slope_lines
+    from vfilc.book.stability_map import slope_comparison, slope_lines
 
     curve, protocol = _slope_case([0.70, 0.76, 0.80, 0.86])
     curve.loc[curve.f_cmd == 1.0, "success"] = False

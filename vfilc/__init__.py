@@ -50,6 +50,7 @@ this table, never one below (``tests/test_layers.py`` fails the build when one d
 | book | vfilc.book.paper | our numbers beside the paper's, with what each rests on |
 | book | vfilc.book.figure_map | each paper figure and number, and where the book reproduces it |
 | book | vfilc.book.beyond | what the chapter past the paper shows, computed from its trials |
+| book | vfilc.book.stability_map | chapter 10's stability map and the book's two slopes |
 | book | vfilc.book.budget | the budget study: which curves rise, whether trainings agree |
 | book | vfilc.book.plots | the paper's figure kinds |
 | book | vfilc.book.task_chapter | a task chapter's run and its figures, tables and text |

@@ -425,7 +425,7 @@ def plot_operating_points(
     ``s_range``: the slope axis; a point outside it is drawn at the axis' edge as an arrow
     head with its slope written beside it.
 
-    ``points``: rows of :func:`vfilc.book.beyond.operating_points` (``task, slope, slope_se,
+    ``points``: rows of :func:`vfilc.book.stability_map.operating_points` (``task, slope, slope_se,
     observed``), one gain set's.
     """
     ax.axhline(1.0, color="w", ls="--", lw=1)
