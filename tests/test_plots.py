@@ -122,3 +122,25 @@ def test_the_counts_note_writes_the_captions_counts_under_the_panels():
     note(fig, "12 points")
     assert fig.get_supxlabel() == "12 points"
     plt.close(fig)
+
+
+def test_counts_are_described_in_words_that_fit_them():
+    import pandas as pd
+
+    from vfilc.book.plots import describe_counts
+
+    # every setting ran one trial: no mean, no bar, and no "of the 1 trial"
+    one = describe_counts(pd.DataFrame({"n": [1, 1, 1], "ran": [1, 1, 1]}))
+    assert one == (
+        "each point the single trial its setting ran, at its iteration where it succeeded; "
+        "all 3 drawn hollow and without a bar"
+    )
+    two = describe_counts(pd.DataFrame({"n": [2, 1], "ran": [2, 2]}))
+    assert two.startswith(
+        "each point the mean over the trials that succeeded at its iteration, of the 2 trials "
+        "its setting ran; 1 of the 2 points rest on fewer"
+    )
+    assert two.endswith(", and 1 on a single trial, drawn hollow and without a bar")
+    assert describe_counts(pd.DataFrame({"n": [], "ran": []})) == (
+        "no point has a successful attempt behind it"
+    )

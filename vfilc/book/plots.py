@@ -116,10 +116,15 @@ def describe_counts(pc: pd.DataFrame, *, at: str = "its iteration") -> str:
     if pc.empty:
         return "no point has a successful attempt behind it"
     lo, hi = int(pc.ran.min()), int(pc.ran.max())
+    if lo == hi == 1:  # no mean, no spread: say what a point is
+        return (
+            f"each point the single trial its setting ran, at {at} where it succeeded; "
+            f"all {len(pc)} drawn hollow and without a bar"
+        )
     ran = f"{lo}" if lo == hi else f"{lo} to {hi}"
     fewer, one = int((pc.n < pc.ran).sum()), int((pc.n == 1).sum())
     text = f"each point the mean over the trials that succeeded at {at}, of the {ran} "
-    text += "trial its setting ran" if lo == hi == 1 else "trials its setting ran"
+    text += "trials its setting ran"
     if fewer:
         text += f"; {fewer} of the {len(pc)} points rest on fewer, their number beside them"
     else:
