@@ -666,7 +666,7 @@ def test_the_d_filter_lines_say_what_the_filter_changed_setting_by_setting():
     assert "- 0.6 Hz, h10cm: rho 1.39 → 0.71 (predicted diverges → converges); observed " \
         "diverging → converged; sign flips 100 → 50 %; success 55 → 100 %." in text  # fmt: skip
     assert "- 1.4 Hz, h10cm: rho 0.94 → 0.94 (predicted converges → converges); observed " \
-        "not_settled → diverging; sign flips 0 → n/a %; success 40 → 40 %." in text  # fmt: skip
+        "not settled → diverging; sign flips 0 → n/a %; success 40 → 40 %." in text  # fmt: skip
     assert "at 1 of the 1 settings predicted to diverge without it" in text
     assert "to *converged* at 1 of the 1 settings observed so." in text
     assert "(a = 0.6)" in text

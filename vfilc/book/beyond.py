@@ -536,6 +536,11 @@ def d_filter_summary(trials: pd.DataFrame, wiping: pd.DataFrame, pole: float) ->
     return pd.DataFrame(rows)
 
 
+def _said(verdict: object) -> str:
+    """A verdict code as the prose writes it: ``not_settled`` -> ``not settled``."""
+    return str(verdict).replace("_", " ")
+
+
 def _pair(a: pd.Series, b: pd.Series, col: str, fmt: str) -> str:
     """``"1.39 → 0.71"``: ``col`` of row ``a`` and of row ``b`` (n/a where NaN)."""
     show = [format(float(v), fmt) if math.isfinite(float(v)) else "n/a" for v in (a[col], b[col])]
@@ -561,7 +566,7 @@ def d_filter_lines(summary: pd.DataFrame) -> str:
 
         items.append(
             f"- {k[0]:g} Hz, {k[1]}: rho {_pair(a, b, 'rho', '.2f')} (predicted {a.predicted} → "
-            f"{b.predicted}); observed {a.observed} → {b.observed}; sign flips "
+            f"{b.predicted}); observed {_said(a.observed)} → {_said(b.observed)}; sign flips "
             f"{_pair(a, b, 'sign flips (%)', '.0f')} %; "
             f"success {_pair(a, b, 'success rate (%)', '.0f')} %."
         )
