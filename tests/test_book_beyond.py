@@ -420,11 +420,11 @@ def test_following_lines_name_the_range_and_the_failures():
     assert len(lines) == 3
     # VFILC's 0.96 at 1.0 Hz is within 5 %: the only command it follows
     assert lines[2] == (
-        "* **wiping, vfilc** follows the command within 5 % at 1 Hz (its longest run of "
+        "* **wiping, VFILC** follows the command within 5 % at 1 Hz (its longest run of "
         "neighbouring commands), at 1 of 2 commands in all; failed attempts at this stage: "
         "{term}`speed_limit` 1, {term}`not_measurable` 1."
     )  # each kind links to the glossary
-    assert lines[0].startswith("* **wiping, non_vfil** follows the command within 5 % at no")
+    assert lines[0].startswith("* **wiping, non-VFIL** follows the command within 5 % at no")
 
 
 def test_following_lines_say_where_no_trial_reached_the_stage():

@@ -94,6 +94,9 @@ def test_findings_state_the_computed_numbers():
     c = retry.condition.iloc[0]
     assert f"Not every trial reached its last iteration: {f:g} Hz {c} basic: 2 of 3 " \
         "(1 ran out of retries)." in findings("wiping", retry)  # fmt: skip
+    # its verdict rests on the 2 trials with a successful iteration, not on the 3 run
+    line = next(x for x in findings("wiping", retry).splitlines() if f"{c}, basic: slope" in x)
+    assert "observed (over 2 trials, " in line
     unrun = t.copy()
     unrun.loc[cut, ["success", "failure"]] = [False, "reference_not_positive"]
     assert "basic: 2 of 3 (1 stopped on a reference that was not positive)" in findings(

@@ -219,6 +219,10 @@ def _hz_list(freqs: list[float]) -> str:
     return f"{text} Hz"
 
 
+#: the curve's stages as the prose names them
+_STAGE_NAMES = {"non_vfil": "non-VFIL", "vfil": "VFIL (iteration 1)", "vfilc": "VFILC"}
+
+
 def following_lines(curve: pd.DataFrame, attempts: pd.DataFrame | None = None) -> str:
     """Markdown, one item per task and stage: the commands where the stage follows the
     command within 5 % (:func:`vfilc.ilc.extrapolation.following_range`), and what failed;
@@ -270,7 +274,8 @@ def following_lines(curve: pd.DataFrame, attempts: pd.DataFrame | None = None) -
                 f"stopped them at earlier iterations: {'; '.join(each)}"
             )
         lines.append(
-            f"* **{r.task}, {r.stage}** follows the command within 5 % {span}; "
+            f"* **{r.task}, {_STAGE_NAMES.get(r.stage, r.stage)}** follows the command within "
+            f"5 % {span}; "
             f"failed attempts at this stage: {fails}{stopped}."
         )
     return "\n".join(lines)

@@ -152,7 +152,11 @@ def counts_note(pc: pd.DataFrame) -> str:
     if fewer:
         text += f"; {fewer} on fewer trials than their setting's {ran} (n beside them)"
     else:
-        text += f", each on all {ran} trials of its setting"
+        text += (
+            ", each on the single trial of its setting"
+            if lo == hi == 1
+            else f", each on all {ran} trials of its setting"
+        )
     if one:
         text += f"; {one} on a single trial (hollow)"
     return text

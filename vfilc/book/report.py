@@ -189,7 +189,8 @@ def convergence_table(table: pd.DataFrame, task: str) -> pd.DataFrame:
             ok = dg[dg.success.astype(bool)]
             errs = ok.assign(error=ok.f_cmd - ok.f_res)[["trial", "iteration", "error"]]
             row = {"f_cmd": f, "condition": c, "gain_set": g,
-                   "trials": dg.trial.nunique()}  # fmt: skip
+                   "trials": dg.trial.nunique(),
+                   "trials observed": errs.trial.nunique()}  # fmt: skip
             if est is not None:
                 pred = predict_convergence(est.slope, GAIN_SETS[g], slope_se=est.stderr)
                 row.update({"slope": est.slope, "slope_se": est.stderr, "rho": pred.rho,
@@ -344,7 +345,8 @@ def findings(task: str, table: pd.DataFrame) -> str:
         if not math.isfinite(r.slope):
             continue
         flips = r["sign flips"]
-        k, n = int(r.get("window", 0) or 0), int(r.trials)
+        # the trials the verdict rests on: those with a successful iteration
+        k, n = int(r.get("window", 0) or 0), int(r.get("trials observed", r.trials))
         basis = (
             f" (over {n} trial{'' if n == 1 else 's'}, the first {k} iteration"
             f"{'' if k == 1 else 's'} against the last {k})"
@@ -544,7 +546,11 @@ def departures(task: str, cmp: pd.DataFrame, table: pd.DataFrame) -> str:
         why.append(
             f"At {f_hi:g} Hz plain VFIL (iteration 1) moved at {first.mean():.3f} Hz on average "
             f"({len(first)} distinct successful runs, {first.min():.3f} to {first.max():.3f} "
-            "Hz; every gain set's first iteration is the same run)."
+            + (
+                "Hz; every gain set's first iteration is the same run)."
+                if ok.gain_set.nunique() > 1
+                else "Hz)."
+            )
         )
         if top is not None and top.f_res < f_hi:
             why.append(

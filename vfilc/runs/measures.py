@@ -221,8 +221,8 @@ def spill_per_trial(df: pd.DataFrame, successes_only: bool) -> Ours:
     if d.empty or "spillage_g" not in d:
         return na("no attempts with a spillage measure")
     per = d.groupby(["condition", "f_cmd", "trial"])["spillage_g"].sum()
-    what = "successful iterations" if successes_only else "all attempts"
-    return Ours(float(per.max()), f"largest sum over a trial's {what}, {len(per)} trials")
+    what = "successful iterations" if successes_only else "attempts"
+    return Ours(float(per.max()), f"largest sum over all of a trial's {what}, {len(per)} trials")
 
 
 def knockdown_spill(df: pd.DataFrame) -> Ours:
