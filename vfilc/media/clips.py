@@ -261,8 +261,9 @@ def check_states(meta: dict, row: Any, path: Path | str) -> None:
     """Refuse a states file whose attempt is not the table ``row`` it is to show: its
     ``meta`` (written by :func:`vfilc.runs.experiment.run_trial`) must give the row's
     reference, outcome and real frequency.  The file of a trial is named by the trial alone,
-    so another run of it (e.g. with another training of the model) overwrites it; a clip of
-    that run would contradict its caption, computed from the table."""
+    so another run of it into the same folder overwrites it (the protocol's second training
+    did, until it got a folder of its own); a clip of that run would contradict its caption,
+    computed from the table."""
     if not meta:
         return  # a file without meta (written before run_trial kept it): nothing to check
     want_fail = "" if bool(row.success) else str(row.failure)
@@ -280,9 +281,9 @@ def check_states(meta: dict, row: Any, path: Path | str) -> None:
         raise ConfigError(
             f"states file {path} is not the attempt of the results table (iteration "
             f"{int(row.iteration)}, attempt {int(row.attempt)}): {'; '.join(wrong)}. Another "
-            "run of the same trial (e.g. the protocol with another training of the model, which "
-            "keeps its states under the same name) has written over it; a clip of it would "
-            "contradict the caption, which is computed from the table"
+            "run of the same trial into the same folder has written over it (a data folder of "
+            "a run before the second training's trajectories had a folder of their own does "
+            "so); a clip of it would contradict the caption, which is computed from the table"
         )
 
 
